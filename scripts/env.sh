@@ -1,0 +1,20 @@
+# Source this file (bash) to get the dicycle ROS 2 environment in the current shell:
+#   source scripts/env.sh            # after scripts/setup.sh has run once
+# DDS stays on this machine; a domain id per run keeps parallel runs apart.
+_dicycle_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+export DICYCLE_ROOT="$_dicycle_root"
+export VIRTUAL_ENV="$_dicycle_root/.venv"
+export PATH="$VIRTUAL_ENV/bin:$PATH"
+export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+export CMAKE_PREFIX_PATH="$VIRTUAL_ENV${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
+# colcon's setup scripts reference unset variables; relax nounset while sourcing them.
+case $- in *u*) _dicycle_nounset=1; set +u ;; *) _dicycle_nounset=0 ;; esac
+# shellcheck disable=SC1091
+source "$_dicycle_root/install/setup.bash"
+[ "$_dicycle_nounset" = 1 ] && set -u
+unset _dicycle_nounset
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ( $$ % 100 ) + 1 ))}"
+export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+export PYTHONUNBUFFERED=1
+unset _dicycle_root
