@@ -1,0 +1,32 @@
+# Defaults of the plant node: the one source of truth (the node declares these names with
+# units and ranges; docs/parameters.md derives every number the paper does not give).
+/**:
+  ros__parameters:
+    model: full                  # "full" (wheel, frame, rider bar) or "simplified" (wheel + pendulum)
+    mode: lockstep               # "lockstep" (waits for the torque of each period) or "realtime"
+    physics_rate: 1000.0         # RK4 steps per second [Hz]
+    control_rate: 100.0          # ZOH input periods per second, state/clock publish rate [Hz]
+    duration: 0.0                # simulated time after which the node exits, 0 = run until stopped [s]
+    rider: A                     # Table 1 subject A-G
+    seat_stiffness_ratio: 1.5    # passive seat-joint stiffness / (m3 g l_C3) [-]
+    seat_damping_ratio: 0.35     # passive seat-joint damping / (m3 g l_C3) [s]
+    wheel_radius: 0.2413         # r [m]
+    wheel_mass: 10.0             # m1, both wheels [kg]
+    wheel_inertia: 0.50          # I1 about the axle [kg·m^2]
+    frame_mass: 48.0             # m2 [kg]
+    frame_com_height: 0.20       # l_bike [m]
+    frame_inertia: 3.6           # I2 about the frame COM [kg·m^2]
+    seat_height: 0.55            # l_seat-axle [m]
+    terrain: flat                # "flat" or "bump"
+    bump_height: 0.05            # [m]
+    bump_length: 1.20            # foot to foot [m]
+    bump_start: 1.50             # abscissa of the first foot [m]
+    initial_pitch: 0.0873        # frame pitch at t = 0 (5 deg) [rad]
+    initial_rider_angle: 0.0     # rider angle relative to the frame at t = 0 [rad]
+    initial_speed: 0.0           # wheel-centre speed at t = 0 [m/s]
+    max_wheel_torque: 400.0      # commands beyond this magnitude are rejected [N·m]
+    max_rider_torque: 400.0      # rider torques beyond this magnitude are rejected [N·m]
+    input_timeout: 0.5           # realtime: a torque older than this is dropped to 0 [s]
+    rider_timeout: 0.5           # a rider torque older than this (sim time) falls back to 0 [s]
+    resend_period: 0.2           # lockstep: republish the waiting state after this wall time [s]
+    frame_id: world

@@ -1,0 +1,1 @@
+"""Planar dynamics of a self-balancing dicycle and its rider (Shaw & Hsieh, EVS26 2012)."""

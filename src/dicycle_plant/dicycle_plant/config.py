@@ -1,0 +1,126 @@
+"""Plant configuration: parameter table (names, units, ranges) and the frozen config built from it.
+
+The node declares exactly these parameters; the defaults live only in config/plant.yaml.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .model import FullModelParams, SimplifiedModelParams
+from .params import ParameterError, VehicleParams, rider_preset
+from .terrain import make_terrain
+
+# name: (type, unit, description, low, high); low/high None for strings
+PARAMETERS = {
+    "model": (str, "", "plant model: 'full' or 'simplified'", None, None),
+    "mode": (str, "", "'lockstep' (deterministic, waits for each torque) or 'realtime'", None, None),
+    "physics_rate": (float, "Hz", "RK4 integration rate", 10.0, 100000.0),
+    "control_rate": (float, "Hz", "input hold period and state/clock publish rate", 1.0, 10000.0),
+    "duration": (float, "s", "simulated time after which the node exits, 0 = forever", 0.0, 1e7),
+    "rider": (str, "", "Table 1 subject A-G", None, None),
+    "seat_stiffness_ratio": (float, "-", "passive seat stiffness over m3 g l_C3", 0.0, 100.0),
+    "seat_damping_ratio": (float, "s", "passive seat damping over m3 g l_C3", 0.0, 100.0),
+    "wheel_radius": (float, "m", "wheel radius r", 0.05, 1.0),
+    "wheel_mass": (float, "kg", "wheel pair mass m1", 0.01, 200.0),
+    "wheel_inertia": (float, "kg·m^2", "wheel pair MOI about the axle I1", 1e-4, 50.0),
+    "frame_mass": (float, "kg", "frame mass m2", 0.01, 500.0),
+    "frame_com_height": (float, "m", "axle to frame COM l_bike", 0.0, 2.0),
+    "frame_inertia": (float, "kg·m^2", "frame MOI about its COM I2", 1e-4, 100.0),
+    "seat_height": (float, "m", "axle to seat hinge l_seat-axle", 0.0, 2.0),
+    "terrain": (str, "", "'flat' or 'bump'", None, None),
+    "bump_height": (float, "m", "speed bump height", 0.0, 0.3),
+    "bump_length": (float, "m", "speed bump foot-to-foot length", 0.05, 20.0),
+    "bump_start": (float, "m", "abscissa of the bump's first foot", -1e6, 1e6),
+    "initial_pitch": (float, "rad", "frame pitch at t = 0", -1.5, 1.5),
+    "initial_rider_angle": (float, "rad", "rider angle relative to the frame at t = 0", -1.5, 1.5),
+    "initial_speed": (float, "m/s", "wheel-centre speed at t = 0", -20.0, 20.0),
+    "max_wheel_torque": (float, "N·m", "wheel torque commands beyond this are rejected", 0.0, 1e4),
+    "max_rider_torque": (float, "N·m", "rider torques beyond this are rejected", 0.0, 1e4),
+    "input_timeout": (float, "s", "realtime: torque older than this (wall) is dropped to 0", 0.001, 60.0),
+    "rider_timeout": (float, "s", "rider torque older than this (sim time) falls back to 0", 0.001, 1e6),
+    "resend_period": (float, "s", "lockstep: republish the waiting state after this wall time", 0.01, 60.0),
+    "frame_id": (str, "", "frame_id of published messages", None, None),
+}
+
+CHOICES = {"model": ("full", "simplified"), "mode": ("lockstep", "realtime"),
+           "terrain": ("flat", "bump"), "rider": tuple("ABCDEFG")}
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    model: str
+    mode: str
+    physics_rate: float
+    control_rate: float
+    duration: float
+    rider: str
+    seat_stiffness_ratio: float
+    seat_damping_ratio: float
+    wheel_radius: float
+    wheel_mass: float
+    wheel_inertia: float
+    frame_mass: float
+    frame_com_height: float
+    frame_inertia: float
+    seat_height: float
+    terrain: str
+    bump_height: float
+    bump_length: float
+    bump_start: float
+    initial_pitch: float
+    initial_rider_angle: float
+    initial_speed: float
+    max_wheel_torque: float
+    max_rider_torque: float
+    input_timeout: float
+    rider_timeout: float
+    resend_period: float
+    frame_id: str
+
+    @classmethod
+    def from_values(cls, values: dict) -> "PlantConfig":
+        """Validate raw parameter values; errors name the parameter and its unit."""
+        missing = sorted(set(PARAMETERS) - set(values))
+        if missing:
+            raise ParameterError(f"missing plant parameters: {', '.join(missing)}")
+        clean = {}
+        for name, (typ, unit, _desc, low, high) in PARAMETERS.items():
+            clean[name] = check_value(name, values[name])
+        cfg = cls(**clean)
+        cfg.model_params()  # cross-parameter checks (e.g. bump against wheel radius)
+        return cfg
+
+    @property
+    def control_period(self) -> float:
+        return 1.0 / self.control_rate
+
+    def model_params(self):
+        vehicle = VehicleParams(
+            wheel_radius=self.wheel_radius, wheel_mass=self.wheel_mass,
+            wheel_inertia=self.wheel_inertia, frame_mass=self.frame_mass,
+            frame_com_height=self.frame_com_height, frame_inertia=self.frame_inertia,
+            seat_height=self.seat_height)
+        rider = rider_preset(self.rider, seat_stiffness_ratio=self.seat_stiffness_ratio,
+                             seat_damping_ratio=self.seat_damping_ratio)
+        terrain = make_terrain(self.terrain, self.bump_height, self.bump_length, self.bump_start,
+                               wheel_radius=self.wheel_radius)
+        full = FullModelParams(vehicle, rider, terrain)
+        return full if self.model == "full" else SimplifiedModelParams.from_full(full)
+
+
+def check_value(name: str, value):
+    """One parameter value checked against its type, range or choices."""
+    typ, unit, _desc, low, high = PARAMETERS[name]
+    if typ is str:
+        if not isinstance(value, str):
+            raise ParameterError(f"{name} must be a string, got {value!r}")
+        if name in CHOICES and value not in CHOICES[name]:
+            raise ParameterError(f"{name} must be one of {list(CHOICES[name])}, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(f"{name} must be a number [{unit}], got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or not low <= value <= high:
+        raise ParameterError(f"{name} = {value} {unit} is outside [{low}, {high}] {unit}")
+    return value

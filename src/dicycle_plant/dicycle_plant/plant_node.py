@@ -1,0 +1,193 @@
+"""Plant node: integrates the dicycle, publishes ground truth and /clock.
+
+Subscribes  wheel_torque (dicycle_msgs/WheelTorque), rider_torque (dicycle_msgs/RiderTorque)
+Publishes   state (dicycle_msgs/PlantState), /clock (rosgraph_msgs/Clock),
+            diagnostics (diagnostic_msgs/DiagnosticArray)
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from dicycle_msgs.msg import PlantState, RiderTorque, WheelTorque
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import SetParametersResult
+from rosgraph_msgs.msg import Clock
+
+from .config import PlantConfig
+from .loop import NS, PlantLoop
+from .params import ParameterError
+from .ros_params import declare_from_table, package_defaults
+from .simulation import SimulationError
+
+
+def to_time(stamp_ns: int) -> Time:
+    return Time(sec=stamp_ns // NS, nanosec=stamp_ns % NS)
+
+
+def from_time(stamp) -> int:
+    return stamp.sec * NS + stamp.nanosec
+
+
+class PlantNode(Node):
+
+    def __init__(self):
+        super().__init__("plant")
+        from .config import PARAMETERS
+        values = declare_from_table(self, PARAMETERS, package_defaults("dicycle_plant", "plant.yaml"))
+        self.cfg = PlantConfig.from_values(values)   # raises ParameterError naming the parameter
+        self.loop = PlantLoop(self.cfg)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.state_pub = self.create_publisher(PlantState, "state", reliable)
+        self.clock_pub = self.create_publisher(Clock, "/clock", reliable)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.create_subscription(WheelTorque, "wheel_torque", self._on_wheel_torque, reliable)
+        self.create_subscription(RiderTorque, "rider_torque", self._on_rider_torque, reliable)
+
+        self.lockstep = self.cfg.mode == "lockstep"
+        self._last_wheel_wall = None
+        self._last_publish_wall = time.monotonic()
+        self._wall_start = time.monotonic()
+        self.failed = None
+        if self.lockstep:
+            self.create_timer(self.cfg.resend_period, self._resend_if_waiting)
+        else:
+            self.create_timer(self.cfg.control_period, self._realtime_tick)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._publish_state()
+        self.get_logger().info(
+            f"plant: {self.cfg.model} model, rider {self.cfg.rider}, {self.cfg.terrain} ground, "
+            f"{self.cfg.mode}, physics {self.cfg.physics_rate:g} Hz, control {self.cfg.control_rate:g} Hz")
+
+    @property
+    def done(self) -> bool:
+        return self.loop.done or self.failed is not None
+
+    def _on_set_parameters(self, params):
+        names = [p.name for p in params if p.name != "use_sim_time"]
+        if names:
+            return SetParametersResult(
+                successful=False,
+                reason=f"plant parameters {names} are fixed for a run; restart the plant to change them")
+        return SetParametersResult(successful=True)
+
+    # ---- inputs ---------------------------------------------------------------------------
+    def _on_wheel_torque(self, msg: WheelTorque):
+        if self.done:
+            return
+        valid = self.loop.valid_wheel(msg.torque)
+        if not valid:
+            self.get_logger().warn(
+                f"rejected wheel torque {msg.torque!r} N·m (NaN/Inf or |tau| > "
+                f"{self.cfg.max_wheel_torque} N·m); {self.loop.counters.rejected_wheel} so far",
+                throttle_duration_sec=1.0)
+        if not self.lockstep:
+            if valid:
+                self.loop.wheel_torque = msg.torque
+                self._last_wheel_wall = time.monotonic()
+            return
+        if self.loop.classify_stamp(from_time(msg.header.stamp)) != "current":
+            return
+        # a rejected command for this period counts as motor off, so the run stays deterministic
+        self._advance(msg.torque if valid else 0.0)
+
+    def _on_rider_torque(self, msg: RiderTorque):
+        if not self.loop.offer_rider(self.loop.stamp_ns, msg.torque, msg.pedal_torque):
+            self.get_logger().warn(
+                f"rejected rider torque {msg.torque!r}/{msg.pedal_torque!r} N·m from "
+                f"'{msg.source}'; {self.loop.counters.rejected_rider} so far",
+                throttle_duration_sec=1.0)
+
+    # ---- stepping -------------------------------------------------------------------------
+    def _advance(self, torque: float):
+        try:
+            self.loop.step(torque)
+        except SimulationError as err:
+            self.failed = str(err)
+            self.get_logger().error(f"simulation stopped: {err}")
+            return
+        self._publish_state()
+
+    def _realtime_tick(self):
+        if self.done:
+            return
+        fresh = (self._last_wheel_wall is not None
+                 and time.monotonic() - self._last_wheel_wall <= self.cfg.input_timeout)
+        if not fresh and self._last_wheel_wall is not None:
+            self.loop.counters.wheel_timeouts += 1
+            self._last_wheel_wall = None
+            self.get_logger().warn("wheel torque timed out: holding 0 N·m", throttle_duration_sec=1.0)
+        self._advance(self.loop.wheel_torque if fresh else 0.0)
+
+    def _resend_if_waiting(self):
+        if not self.done and time.monotonic() - self._last_publish_wall >= self.cfg.resend_period:
+            self._publish_state()
+
+    # ---- outputs --------------------------------------------------------------------------
+    def _publish_state(self):
+        stamp = to_time(self.loop.stamp_ns)
+        msg = PlantState()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.cfg.frame_id
+        for name, value in self.loop.sim.outputs().items():
+            setattr(msg, name, value)
+        self.clock_pub.publish(Clock(clock=stamp))
+        self.state_pub.publish(msg)
+        self._last_publish_wall = time.monotonic()
+
+    def _publish_diagnostics(self):
+        c = self.loop.counters
+        wall = time.monotonic() - self._wall_start
+        sim_t = self.loop.stamp_ns / NS
+        level = DiagnosticStatus.OK
+        if c.rejected_wheel or c.rejected_rider:
+            level = DiagnosticStatus.WARN
+        if self.failed:
+            level = DiagnosticStatus.ERROR
+        status = DiagnosticStatus(
+            level=level, name="dicycle plant", hardware_id=self.get_fully_qualified_name(),
+            message=self.failed or "running",
+            values=[KeyValue(key=k, value=str(v)) for k, v in (
+                ("sim_time_s", f"{sim_t:.3f}"), ("real_time_factor", f"{sim_t / wall:.3f}" if wall else "nan"),
+                ("rejected_wheel_torque", c.rejected_wheel), ("rejected_rider_torque", c.rejected_rider),
+                ("stale_wheel_torque", c.stale_wheel), ("wheel_torque_timeouts", c.wheel_timeouts),
+                ("rider_torque_timeouts", c.rider_timeouts))])
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = to_time(self.loop.stamp_ns)
+        self.diag_pub.publish(arr)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = PlantNode()
+        while rclpy.ok() and not node.done:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        if node.failed:
+            code = 1
+        else:
+            node._publish_diagnostics()
+            node.get_logger().info(f"plant finished at t = {node.loop.stamp_ns / NS:.3f} s")
+    except ParameterError as err:
+        print(f"plant: bad parameter: {err}", file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,45 @@
+"""Declare a node's parameters from a (name -> type, unit, description, range) table.
+
+Defaults come only from the package's YAML file (``share/<pkg>/config/<file>``, the
+``ros__parameters`` of its first entry); --params-file and -p override them as usual.
+"""
+from __future__ import annotations
+
+import os
+
+import yaml
+from ament_index_python.packages import get_package_share_directory
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+
+from .params import ParameterError
+
+
+def package_defaults(package: str, filename: str) -> dict:
+    path = os.path.join(get_package_share_directory(package), "config", filename)
+    with open(path, encoding="utf-8") as fh:
+        doc = yaml.safe_load(fh)
+    return next(iter(doc.values()))["ros__parameters"]
+
+
+def declare_from_table(node, table: dict, defaults: dict) -> dict:
+    """Declare every parameter of `table` on `node`; return {name: value}."""
+    values = {}
+    for name, (typ, unit, desc, low, high) in table.items():
+        unit_txt = f" [{unit}]" if unit else ""
+        descriptor = ParameterDescriptor(description=f"{desc}{unit_txt}")
+        if typ is float:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
+        default = defaults[name]
+        if typ is float:
+            default = float(default)
+        try:
+            values[name] = node.declare_parameter(name, default, descriptor).value
+        except InvalidParameterTypeException as err:
+            raise ParameterError(f"{name} must be a {typ.__name__}{unit_txt}: {err}") from err
+        except (InvalidParameterValueException, ParameterException) as err:
+            raise ParameterError(
+                f"{name} is outside [{low}, {high}]{unit_txt}: {err}") from err
+    return values
