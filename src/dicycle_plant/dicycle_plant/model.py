@@ -230,3 +230,16 @@ def dynamics_for(params):
 
 def accelerations_for(params):
     return full_accelerations if isinstance(params, FullModelParams) else simplified_accelerations
+
+
+def locked_rider_accelerations(x, u, p: FullModelParams):
+    """[u_ddot, psi_ddot] of the full model with the rider locked to the frame (Theta = 0).
+
+    x = [u, psi, u_dot, psi_dot, phi]; the constraint removes the Theta row and column, so
+    this is the full model's own reduction, independent of the lumped pendulum parameters.
+    """
+    full_x = (x[0], x[1], 0.0, x[2], x[3], 0.0)
+    asm, w = _full_assembly(full_x, p)
+    q = _full_forces(full_x, (u[0], 0.0, u[2]), p, w)
+    rhs = [q[i] - asm.bias[i] - asm.grav[i] for i in range(2)]
+    return _solve([row[:2] for row in asm.mass[:2]], rhs)

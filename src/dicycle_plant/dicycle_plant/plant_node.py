@@ -88,6 +88,7 @@ class PlantNode(Node):
                 f"rejected wheel torque {msg.torque!r} N·m (NaN/Inf or |tau| > "
                 f"{self.cfg.max_wheel_torque} N·m); {self.loop.counters.rejected_wheel} so far",
                 throttle_duration_sec=1.0)
+            self._publish_diagnostics()
         if not self.lockstep:
             if valid:
                 self.loop.wheel_torque = msg.torque
@@ -104,6 +105,7 @@ class PlantNode(Node):
                 f"rejected rider torque {msg.torque!r}/{msg.pedal_torque!r} N·m from "
                 f"'{msg.source}'; {self.loop.counters.rejected_rider} so far",
                 throttle_duration_sec=1.0)
+            self._publish_diagnostics()
 
     # ---- stepping -------------------------------------------------------------------------
     def _advance(self, torque: float):

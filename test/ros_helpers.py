@@ -1,0 +1,51 @@
+"""Helpers for tests over real DDS: node processes, bounded waits, a test-side rclpy node."""
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import time
+
+from conftest import ROOT
+
+import rclpy
+
+
+def executable(package: str, name: str) -> str:
+    return os.path.join(ROOT, "install", package, "lib", package, name)
+
+
+@contextlib.contextmanager
+def node_process(package, name, params=(), log_path=None):
+    """Run a node executable with -p overrides; stop it with SIGINT (then SIGKILL) afterwards."""
+    args = [executable(package, name), "--ros-args"]
+    for key, value in params:
+        args += ["-p", f"{key}:={value}"]
+    log = open(log_path, "w") if log_path else subprocess.DEVNULL
+    proc = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=5)
+        if log_path:
+            log.close()
+
+
+def spin_until(node, condition, timeout: float, executor=None) -> bool:
+    """Spin `node` until condition() is true or `timeout` seconds [wall] have passed."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        if executor is not None:
+            executor.spin_once(timeout_sec=0.02)
+        else:
+            rclpy.spin_once(node, timeout_sec=0.02)
+    return condition()

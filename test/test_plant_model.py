@@ -1,0 +1,167 @@
+"""Physics of the plant core: invariants, linearisation, model agreement, the paper's equations."""
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.linalg import expm
+
+from dicycle_plant.linear import state_space
+from dicycle_plant.model import (FullModelParams, SimplifiedModelParams, energy, full_dynamics,
+                                 locked_rider_accelerations, simplified_accelerations,
+                                 simplified_dynamics)
+from dicycle_plant.params import rider_preset
+from dicycle_plant.simulation import Simulator
+from dicycle_plant.terrain import make_terrain
+
+BUMP = make_terrain("bump", bump_start=0.3, wheel_radius=0.2413)
+
+
+def conservative_full(terrain=None, stiffness=1.5):
+    rider = rider_preset("A", seat_stiffness_ratio=stiffness, seat_damping_ratio=0.0)
+    return FullModelParams(rider=rider, terrain=terrain or make_terrain("flat"))
+
+
+def max_energy_drift(params, x0, seconds=5.0, rate=1000.0, torque=None):
+    """Largest |E(t) - E(0) - W(t)| / E(0) over the run, W the work of the held wheel torque."""
+    sim = Simulator(params, x0, physics_rate=rate)
+    e0 = sim.energy()
+    work, worst = 0.0, 0.0
+    n = sim.n
+    per = int(rate // 100)
+    for _ in range(int(seconds * 100)):
+        tau = 0.0 if torque is None else torque(sim.x, n)
+        before = sim.x[-1] - sim.x[1]          # phi - psi: the motor's relative angle
+        sim.advance(per, (tau, 0.0, 0.0))
+        work += tau * (sim.x[-1] - sim.x[1] - before)
+        worst = max(worst, abs(sim.energy() - e0 - work))
+    return worst / e0
+
+
+def pd(k1=680.0, k3=80.0):
+    return lambda x, n: k1 * x[1] + k3 * x[n + 1]
+
+
+@pytest.mark.parametrize("name, params, x0, bound", [
+    # zero torque: the vehicle topples and tumbles (no ground contact for the frame)
+    ("simplified flat, topples", SimplifiedModelParams.from_full(conservative_full()),
+     [0, 0.0873, 0.5, 0, 0], 1e-8),
+    ("simplified bump, hanging", SimplifiedModelParams.from_full(conservative_full(BUMP)),
+     [0, math.pi, 1.5, 0, 0], 1e-8),
+    ("full flat, rider spring", conservative_full(), [0, 0.0, 0.2, 0.3, 0, 0.5, 0], 1e-8),
+    ("full bump, hanging", conservative_full(BUMP), [0, math.pi, 0.2, 1.2, 0, 0.5, 0], 1e-8),
+])
+def test_zero_torque_energy_is_conserved(name, params, x0, bound):
+    assert max_energy_drift(params, np.array(x0, float)) <= bound
+
+
+@pytest.mark.parametrize("params", [
+    SimplifiedModelParams.from_full(conservative_full(BUMP)), conservative_full(BUMP)])
+def test_work_energy_balance_with_balancing_torque_over_bump(params):
+    n = 3 if isinstance(params, FullModelParams) else 2
+    x0 = np.zeros(2 * n + 1)
+    x0[1], x0[n] = 0.0873, 1.2                 # 5 deg tilt, 1.2 m/s towards the bump
+    assert max_energy_drift(params, x0, torque=pd()) <= 1e-8
+
+
+def test_rk4_is_fourth_order_in_a_tumbling_fall():
+    """Honest bound where 1e-8 is not met: a free hinge tumbling through 5 s (speeds ~10 rad/s)."""
+    params = conservative_full(BUMP, stiffness=0.0)
+    x0 = np.array([0, 0.05, 0, 1.0, 0, 0, 0])
+    coarse = max_energy_drift(params, x0, rate=1000.0)
+    fine = max_energy_drift(params, x0, rate=2000.0)
+    assert coarse <= 5e-7
+    assert 10.0 <= coarse / fine <= 25.0          # 2^4 = 16 for a 4th-order method
+
+
+def zoh_closed_loop(a, b, k, period, x0, steps):
+    """Exact ZOH sampled response of x' = A x + B u, u_k = K x_k."""
+    n, m = a.shape[0], b.shape[1]
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n], aug[:n, n:] = a, b
+    e = expm(aug * period)
+    ad, bd = e[:n, :n], e[:n, n:]
+    xs, x = [x0], x0
+    for _ in range(steps):
+        x = ad @ x + bd @ (k @ x)
+        xs.append(x)
+    return np.array(xs)
+
+
+@pytest.mark.parametrize("model", ["full", "simplified"])
+def test_small_angle_motion_matches_linearisation(model):
+    full = FullModelParams()
+    params = full if model == "full" else SimplifiedModelParams.from_full(full)
+    a, b = state_space(params)
+    n = (a.shape[0] - 1) // 2
+    k = np.zeros((3, a.shape[0]))
+    k[0, 1], k[0, n + 1] = 680.0, 80.0
+    errors = []
+    for theta0 in (2e-3, 1e-3):
+        x0 = np.zeros(a.shape[0])
+        x0[1] = theta0
+        lin = zoh_closed_loop(a, b, k, 0.01, x0, 300)
+        sim = Simulator(params, x0)
+        nonlin = [sim.x.copy()]
+        for _ in range(300):
+            sim.advance(10, k @ sim.x)
+            nonlin.append(sim.x.copy())
+        nonlin = np.array(nonlin)
+        errors.append(np.max(np.abs(nonlin[:, 1] - lin[:, 1])) / theta0)
+    assert errors[0] < 1e-4                       # integration error + O(theta0^2)
+    assert errors[1] < errors[0]                  # and it shrinks with the amplitude
+
+
+@pytest.mark.parametrize("model", ["full", "simplified"])
+def test_closed_form_linearisation_matches_numerical_jacobian(model):
+    full = FullModelParams()
+    params = full if model == "full" else SimplifiedModelParams.from_full(full)
+    f = full_dynamics if model == "full" else simplified_dynamics
+    a, b = state_space(params)
+    x0, u0, eps = np.zeros(a.shape[0]), np.zeros(3), 1e-6
+    jac_x = np.column_stack([(f(0, x0 + eps * e, u0, params) - f(0, x0 - eps * e, u0, params)) / (2 * eps)
+                             for e in np.eye(len(x0))])
+    jac_u = np.column_stack([(f(0, x0, u0 + eps * e, params) - f(0, x0, u0 - eps * e, params)) / (2 * eps)
+                             for e in np.eye(3)])
+    assert_allclose(jac_x, a, rtol=1e-6, atol=1e-6)
+    assert_allclose(jac_u, b, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("terrain", ["flat", "bump"])
+@pytest.mark.parametrize("rider", list("ABCDEFG"))
+def test_simplified_model_equals_full_model_with_rider_locked(terrain, rider):
+    full = FullModelParams(rider=rider_preset(rider), terrain=BUMP if terrain == "bump" else make_terrain("flat"))
+    simple = SimplifiedModelParams.from_full(full)
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        x = np.array([rng.uniform(0, 2), rng.uniform(-1, 1), rng.uniform(-2, 2), rng.uniform(-3, 3), 0.0])
+        u = (rng.uniform(-100, 100), 0.0, rng.uniform(-20, 20))
+        assert_allclose(simplified_accelerations(x, u, simple)[0], locked_rider_accelerations(x, u, full),
+                        rtol=1e-10, atol=1e-10)
+
+
+def test_locked_energy_equals_simplified_energy():
+    full = FullModelParams(terrain=BUMP)
+    simple = SimplifiedModelParams.from_full(full)
+    x2 = np.array([0.6, 0.3, 1.1, -0.7, 0.0])
+    x3 = np.array([0.6, 0.3, 0.0, 1.1, -0.7, 0.0, 0.0])
+    assert_allclose(energy(x2, simple), energy(x3, full), rtol=1e-12)
+
+
+def test_simplified_model_satisfies_paper_eqs_17_18():
+    """Eqs 17-18 as printed (phi, theta, tau_wheel - tau_human) hold for our simplified model."""
+    simple = SimplifiedModelParams.from_full(FullModelParams())
+    p, g = simple.pendulum, simple.gravity
+    r, l, mp = p.wheel_radius, p.com_height, p.mass
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        th, dth = rng.uniform(-1, 1), rng.uniform(-3, 3)
+        x = np.array([0.0, th, rng.uniform(-2, 2), dth, 0.0])
+        tau_w, tau_h = rng.uniform(-100, 100), rng.uniform(-50, 50)
+        ddu, ddth = simplified_accelerations(x, (tau_w, tau_h, 0.0), simple)[0]
+        ddphi = ddu / r
+        eq17 = ((p.wheel_inertia + p.wheel_mass * r ** 2 + mp * r ** 2) * ddphi
+                - mp * r * l * dth ** 2 * math.sin(th) + mp * r * l * ddth * math.cos(th))
+        eq18 = (-mp * r * l * math.cos(th) * ddphi - (p.inertia + mp * l ** 2) * ddth
+                + mp * g * l * math.sin(th))
+        assert_allclose([eq17, eq18], [tau_w - tau_h] * 2, rtol=1e-9, atol=1e-9)
