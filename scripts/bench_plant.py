@@ -11,7 +11,6 @@ import time
 import numpy as np
 
 from dicycle_plant.model import FullModelParams, SimplifiedModelParams
-from dicycle_plant.params import ParameterError  # noqa: F401
 from dicycle_plant.simulation import Simulator, initial_state, rk4_step
 from dicycle_plant.terrain import make_terrain
 

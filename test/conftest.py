@@ -1,6 +1,5 @@
 """Shared test set-up: DDS on this machine only, one ROS domain per test process."""
 import os
-import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

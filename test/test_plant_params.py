@@ -1,5 +1,6 @@
 """Parameter validation, Table 1 presets, terrain geometry."""
 import math
+import os
 
 import numpy as np
 import pytest
@@ -8,13 +9,10 @@ from numpy.testing import assert_allclose
 from dicycle_plant.config import PARAMETERS, PlantConfig
 from dicycle_plant.params import (TABLE1, LumpedPendulum, ParameterError, RiderParams,
                                   VehicleParams, rider_preset)
-from dicycle_plant.ros_params import package_defaults  # noqa: F401  (import check only)
 from dicycle_plant.simulation import Simulator, initial_state
 from dicycle_plant.terrain import SpeedBump, make_terrain, wheel_path
 from dicycle_plant.model import FullModelParams
-
 import yaml
-import os
 
 CONFIG = os.path.join(os.path.dirname(os.path.dirname(__file__)), "src", "dicycle_plant", "config", "plant.yaml")
 

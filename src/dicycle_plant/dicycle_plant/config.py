@@ -85,7 +85,7 @@ class PlantConfig:
         if missing:
             raise ParameterError(f"missing plant parameters: {', '.join(missing)}")
         clean = {}
-        for name, (typ, unit, _desc, low, high) in PARAMETERS.items():
+        for name in PARAMETERS:
             clean[name] = check_value(name, values[name])
         cfg = cls(**clean)
         cfg.model_params()  # cross-parameter checks (e.g. bump against wheel radius)

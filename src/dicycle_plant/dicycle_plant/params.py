@@ -6,7 +6,7 @@ docs/parameters.md. Rider presets are the seven subjects of the paper's Table 1.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 
 GRAVITY = 9.80665  # standard gravity [m/s^2]
 
