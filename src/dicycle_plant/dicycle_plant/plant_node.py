@@ -19,7 +19,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import SetParametersResult
 from rosgraph_msgs.msg import Clock
 
-from .config import PlantConfig
+from .config import PARAMETERS, PlantConfig
 from .loop import NS, PlantLoop
 from .params import ParameterError
 from .ros_params import declare_from_table, package_defaults
@@ -38,7 +38,6 @@ class PlantNode(Node):
 
     def __init__(self):
         super().__init__("plant")
-        from .config import PARAMETERS
         values = declare_from_table(self, PARAMETERS, package_defaults("dicycle_plant", "plant.yaml"))
         self.cfg = PlantConfig.from_values(values)   # raises ParameterError naming the parameter
         self.loop = PlantLoop(self.cfg)
