@@ -3,7 +3,10 @@
 (a) a bare ring of 4 echo processes over DDS passing one PlantState token around (4 hops, the
     same QoS as the graph): round trips per second = the fastest a 4-hop lockstep loop can go;
 (b) the real closed loop plant -> frame IMU -> estimator -> controller -> plant in lockstep
-    at the default control rate (plus the rider IMU), from the plant's own wall clock after t = 0;
+    at the default control rate (plus the rider IMU): the plant's steady rate after period 1
+    (whose wall time holds every node's start-up) and the real-time factor since t = 0;
+Both with the graph's LeanExecutor and with rclpy's SingleThreadedExecutor, each against a ring
+on the same executor.
 (c) the closed loop in realtime: the plant's state-publish -> torque-arrival latency for the
     same stamp (the IMU samples the state the moment it arrives), median and p99.
 
@@ -26,6 +29,7 @@ RING = 4
 def echo(index: int, seconds: float) -> int:
     import rclpy
     from dicycle_msgs.msg import PlantState
+    from dicycle_plant.executors import make_executor
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -49,6 +53,8 @@ def echo(index: int, seconds: float) -> int:
         pub.publish(msg)
 
     node.create_subscription(PlantState, f"ring/hop_{index}", on_token, qos)
+    executor = make_executor()
+    executor.add_node(node)
     if index == 0:
         last_probe = 0.0
         deadline = time.monotonic() + 60.0
@@ -57,24 +63,25 @@ def echo(index: int, seconds: float) -> int:
                 laps["seq"] += 1
                 pub.publish(PlantState(step=laps["seq"], model="ring"))
                 last_probe = time.monotonic()
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
         start, n0 = time.monotonic(), laps["n"]
         while time.monotonic() - start < seconds:
-            rclpy.spin_once(node, timeout_sec=0.05)
+            executor.spin_once(timeout_sec=0.05)
         print(f"RING {(laps['n'] - n0) / (time.monotonic() - start):.1f}", flush=True)
     else:
         try:
-            rclpy.spin(node)
-        except KeyboardInterrupt:
+            executor.spin()
+        except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
             pass
     node.destroy_node()
     rclpy.try_shutdown()
     return 0
 
 
-def ring_rate(seconds: float) -> float:
+def ring_rate(seconds: float, executor: str) -> float:
+    env = {**os.environ, "DICYCLE_EXECUTOR": executor}
     procs = [subprocess.Popen([sys.executable, __file__, "--echo", str(i), "--seconds", str(seconds)],
-                              stdout=subprocess.PIPE, text=True) for i in range(RING)]
+                              stdout=subprocess.PIPE, text=True, env=env) for i in range(RING)]
     out, _ = procs[0].communicate(timeout=seconds + 90)
     for p in procs[1:]:
         p.send_signal(2)
@@ -85,13 +92,25 @@ def ring_rate(seconds: float) -> float:
     return float(match.group(1))
 
 
-def graph_run(mode: str, duration: float, run_dir: str) -> str:
+def graph_run(mode: str, duration: float, run_dir: str, executor: str) -> str:
+    env = {**os.environ, "DICYCLE_EXECUTOR": executor}
     out = subprocess.run([sys.executable, os.path.join(HERE, "graph.py"), "--mode", mode, "--duration",
-                          str(duration), "--run-dir", run_dir], capture_output=True, text=True, timeout=600)
+                          str(duration), "--run-dir", run_dir], capture_output=True, text=True, timeout=600,
+                         env=env)
     if out.returncode != 0:
         raise RuntimeError(f"graph run failed: {out.stdout}{out.stderr}")
     with open(os.path.join(run_dir, "plant.log"), encoding="utf-8") as fh:
         return fh.read()
+
+
+def lockstep(duration: float, run_dir: str, executor: str):
+    """(steady periods/s, real-time factor since t = 0) of one lockstep run."""
+    log = graph_run("lockstep", duration, run_dir, executor)
+    rtf = re.search(r"real-time factor ([\d.]+)", log)
+    rate = re.search(r"steady loop rate ([\d.]+) periods/s", log)
+    if not (rtf and rate):
+        raise RuntimeError(f"plant log without timing: {log}")
+    return float(rate.group(1)), float(rtf.group(1))
 
 
 def main() -> int:
@@ -103,22 +122,23 @@ def main() -> int:
     if args.echo is not None:
         return echo(args.echo, args.seconds)
 
-    ring = ring_rate(args.seconds)
+    rows = {}
     with tempfile.TemporaryDirectory() as tmp:
-        log = graph_run("lockstep", args.duration, os.path.join(tmp, "lockstep"))
-        m = re.search(r"simulated ([\d.]+) s in ([\d.]+) s wall", log)
-        if not m:
-            raise RuntimeError(f"plant log without timing: {log}")
-        sim, wall = float(m.group(1)), float(m.group(2))
-        loop = sim * 100.0 / wall          # default control rate 100 Hz: periods per wall second
-        rt_log = graph_run("realtime", min(args.duration, 10.0), os.path.join(tmp, "realtime"))
+        for executor in ("lean", "single"):
+            ring = ring_rate(args.seconds, executor)
+            loop, rtf = lockstep(args.duration, os.path.join(tmp, f"lockstep-{executor}"), executor)
+            rows[executor] = (ring, loop, rtf)
+        rt_log = graph_run("realtime", min(args.duration, 10.0), os.path.join(tmp, "realtime"), "lean")
         lat = re.search(r"latency over (\d+) periods: median ([\d.]+) ms, p99 ([\d.]+) ms", rt_log)
-    print(f"bare ring of {RING} echo processes over DDS : {ring:8.1f} round trips/s")
-    print(f"closed loop, lockstep, 5 processes        : {loop:8.1f} periods/s "
-          f"(ratio {loop / ring:.3f} of the bare ring; goal >= 0.8)")
-    print(f"lockstep real-time factor at 100 Hz       : {sim / wall:8.2f}")
+    print(f"{'executor':<34} {'bare ring of 4 [trips/s]':>25} {'closed loop [periods/s]':>24} "
+          f"{'ratio':>6} {'real-time factor':>17}")
+    for executor, (ring, loop, rtf) in rows.items():
+        name = {"lean": "LeanExecutor (the graph's)", "single": "rclpy SingleThreadedExecutor"}[executor]
+        print(f"{name:<34} {ring:>25.1f} {loop:>24.1f} {loop / ring:>6.3f} {rtf:>17.2f}")
+    print("goal: ratio >= 0.8 (closed loop: plant -> frame IMU -> estimator -> controller -> plant in "
+          "lockstep at 100 Hz, steady rate after period 1; real-time factor since t = 0)")
     if lat:
-        print(f"realtime state -> torque latency          : median {float(lat.group(2)):.3f} ms, "
+        print(f"realtime state -> torque latency (LeanExecutor): median {float(lat.group(2)):.3f} ms, "
               f"p99 {float(lat.group(3)):.3f} ms over {lat.group(1)} periods (goal p99 <= 2 ms)")
     else:
         print("realtime latency: not found in the plant log")

@@ -1,7 +1,9 @@
 """Plant benchmark: physics steps/s per model in-process, and the lockstep node's real-time factor.
 
-Baselines measured in the same run: a bare RK4 loop on a 2-state oscillator (the integrator's
-own overhead), and the in-process simulation of the same 20 s that the node runs over DDS.
+Baselines measured in the same run: a bare RK4 loop on a 2-state oscillator in Python (the
+integrator's own overhead), each model's Python reference (model.py) beside its compiled kernel
+(fast.py, the Simulator's default), and the in-process simulation of the same 20 s that the node
+runs over DDS.
 """
 import os
 import subprocess
@@ -33,9 +35,9 @@ def bare_rk4(steps):
         x = rk4_step(f, k * 1e-3, x, None, None, 1e-3)
 
 
-def model_run(params):
+def model_run(params, compiled=True):
     def run(steps):
-        sim = Simulator(params, initial_state(params, pitch=0.0873, speed=1.0))
+        sim = Simulator(params, initial_state(params, pitch=0.0873, speed=1.0), compiled=compiled)
         for _ in range(steps // 10):
             sim.advance(10, (680.0 * sim.x[1] + 80.0 * sim.x[sim.n + 1], 0.0, 0.0))
     return run
@@ -70,9 +72,11 @@ def main():
     }
     rates = {}
     for name, params in cases.items():
-        rates[name] = steps_per_second(model_run(params), steps)
-        print(f"{name:18s}: {rates[name]:10.0f} steps/s  ({rates[name] / base:.3f} x bare RK4, "
-              f"in-process real-time factor at 1 kHz {rates[name] / 1000:.2f})")
+        python = steps_per_second(model_run(params, compiled=False), steps // 4)
+        rates[name] = steps_per_second(model_run(params), steps * 10)
+        print(f"{name:18s}: compiled {rates[name]:10.0f} steps/s ({rates[name] / python:6.1f} x its Python "
+              f"reference, {python:7.0f} steps/s; {rates[name] / base:6.2f} x bare RK4); "
+              f"in-process real-time factor at 1 kHz {rates[name] / 1000:.1f}")
     duration = 20.0
     rtf = node_rtf(duration)
     inproc = rates["full, flat"] / 1000.0

@@ -216,3 +216,36 @@ def test_bad_filter_parameters():
         ComplementaryGains(tau=-1.0)
     with pytest.raises(SensorError, match="max_gap"):
         TiltTracker(ComplementaryFilter(), max_gap=math.nan)
+
+
+@pytest.mark.parametrize("forward, up", [("+x", "+z"), ("-x", "-z"), ("+y", "+z"), ("+z", "-x"), ("-y", "+x")])
+@pytest.mark.parametrize("theta", [0.0, 0.3, -1.2, 3.0])
+def test_pitch_orientation_is_the_rotation_product(forward, up, theta):
+    from scipy.spatial.transform import Rotation
+
+    from dicycle_estimator.tracker import pitch_orientation
+    axes = AxisMap(forward, up)
+    q = np.array(pitch_orientation(theta, axes.quaternion()))
+    ref = (Rotation.from_euler("y", theta) * Rotation.from_matrix(axes.matrix())).as_quat()
+    assert np.linalg.norm(q) == pytest.approx(1.0, abs=1e-12)
+    assert_allclose(q * np.sign(q @ ref), ref, atol=1e-12)      # q and -q are the same rotation
+
+
+def test_cached_transition_matrices_follow_a_changing_sample_period():
+    """predict rebuilds F, B, Q only when dt changes; a varying dt must give the same filter
+    as matrices built fresh for every step."""
+    from filterpy.kalman import KalmanFilter
+
+    cfg = ImuConfig(seed=4)
+    kalman = TiltKalman(noise_from_imu(cfg), odometry=Odometry(speed_var=1e-4))
+    f = (-GRAVITY * math.sin(0.05), 0.0, GRAVITY * math.cos(0.05))
+    kalman.initialise(f, 0.0)
+    reference = KalmanFilter(dim_x=4, dim_z=1, dim_u=1)
+    reference.x, reference.P = kalman.kf.x.copy(), kalman.kf.P.copy()
+    for dt in (0.01, 0.01, 0.02, 0.01, 0.005, 0.005, 0.01):
+        kalman.predict(0.02, dt)
+        reference.F, reference.B, reference.Q = kalman.transition(dt)
+        reference.predict(u=np.array([[0.02]]))
+        assert_allclose(kalman.kf.x, reference.x, rtol=1e-14, atol=0)
+        assert_allclose(kalman.kf.P, reference.P, rtol=1e-14, atol=0)
+    assert kalman.kf.F[0, 1] == -0.01

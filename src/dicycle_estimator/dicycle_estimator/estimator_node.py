@@ -21,7 +21,6 @@ from dicycle_plant.executors import spin
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import Imu, JointState
 
 from dicycle_plant.params import ParameterError
@@ -31,7 +30,7 @@ from dicycle_plant.ros_params import declare_from_table, refuse_live_changes
 from .config import ESTIMATOR_PARAMETERS, SENSOR_PARAMETERS, EstimatorConfig
 from .defaults import node_defaults
 from .sensors import SensorError
-from .tracker import NS, TiltTracker
+from .tracker import NS, TiltTracker, pitch_orientation
 
 UNESTIMATED_ANGLE_VARIANCE = 1e6   # roll and yaw are not estimated [rad^2]
 
@@ -40,18 +39,17 @@ def stamp_ns(stamp) -> int:
     return stamp.sec * NS + stamp.nanosec
 
 
-def orientation_message(raw: Imu, est, sensor_to_body: np.ndarray) -> Imu:
-    """imu/data: the raw message plus the sensor frame's orientation (pitch only) and its variance."""
-    out = Imu(header=raw.header, angular_velocity=raw.angular_velocity,
-              angular_velocity_covariance=raw.angular_velocity_covariance,
-              linear_acceleration=raw.linear_acceleration,
-              linear_acceleration_covariance=raw.linear_acceleration_covariance)
-    world_sensor = Rotation.from_euler("y", est.theta) * Rotation.from_matrix(sensor_to_body)
-    q = world_sensor.as_quat()      # x, y, z, w
-    out.orientation.x, out.orientation.y, out.orientation.z, out.orientation.w = (float(v) for v in q)
+def orientation_message(raw: Imu, est, body_sensor: tuple) -> Imu:
+    """imu/data: the raw message plus the sensor frame's orientation (pitch only) and its
+    variance; body_sensor is the mount quaternion (x, y, z, w) of AxisMap.quaternion()."""
+    out = raw                       # taken for this callback only: filled in place
+    q = out.orientation
+    q.x, q.y, q.z, q.w = pitch_orientation(est.theta, body_sensor)
     var = float(est.covariance[0, 0]) if est.covariance is not None else UNESTIMATED_ANGLE_VARIANCE
-    out.orientation_covariance = [UNESTIMATED_ANGLE_VARIANCE, 0.0, 0.0, 0.0, var, 0.0,
-                                  0.0, 0.0, UNESTIMATED_ANGLE_VARIANCE]
+    cov = np.full(9, 0.0)
+    cov[0] = cov[8] = UNESTIMATED_ANGLE_VARIANCE
+    cov[4] = var
+    out.orientation_covariance = cov
     return out
 
 
@@ -85,7 +83,7 @@ class EstimatorNode(Node):
         values = declare_from_table(self, table, node_defaults("sensors.yaml", "estimator.yaml"))
         self.cfg = EstimatorConfig.from_values(values)
         self.tracker = TiltTracker(self.cfg.make_filter(aided=False), self.cfg.axes, self.cfg.max_gap)
-        self.sensor_to_body = self.cfg.axes.matrix()
+        self.body_sensor = self.cfg.axes.quaternion()
         # None until decided: with the encoder enabled the first IMU sample waits up to
         # encoder_wait for its encoder sample, so a lockstep run starts aided deterministically
         self.wants_encoder = self.cfg.odometry is not None and self.cfg.filter == "kalman"
@@ -152,7 +150,7 @@ class EstimatorNode(Node):
         if est is None:
             return
         self.tilt_pub.publish(tilt_message(msg, est, self.tracker))
-        self.imu_pub.publish(orientation_message(msg, est, self.sensor_to_body))
+        self.imu_pub.publish(orientation_message(msg, est, self.body_sensor))
 
 
 def main(args=None):

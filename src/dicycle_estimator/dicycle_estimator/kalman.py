@@ -147,6 +147,7 @@ class TiltKalman:
         self.rate = 0.0
         self.innovation_var = None
         self._dt = 0.0
+        self._transition_dt = None          # dt [s] that kf.F, kf.B, kf.Q were built for
         self._angular_accel = 0.0
         self._previous_rate = None
 
@@ -183,7 +184,8 @@ class TiltKalman:
         self._previous_rate = other._previous_rate
         self.rate = other.rate
 
-    def predict(self, gyro_rate: float, dt: float):
+    def transition(self, dt: float):
+        """F, B, Q of the predict over dt [s] (see module docstring)."""
         n = self.noise
         k2 = n.bias_walk ** 2
         dim = len(self.state_names)
@@ -196,7 +198,12 @@ class TiltKalman:
             F[2, 3] = dt
             qj = self.odometry.jerk_psd
             Q[2:, 2:] = [[qj * dt ** 3 / 3.0, qj * dt ** 2 / 2.0], [qj * dt ** 2 / 2.0, qj * dt]]
-        self.kf.F, self.kf.B, self.kf.Q = F, B, Q
+        return F, B, Q
+
+    def predict(self, gyro_rate: float, dt: float):
+        if dt != self._transition_dt:        # a fixed sample period builds them once
+            self.kf.F, self.kf.B, self.kf.Q = self.transition(dt)
+            self._transition_dt = dt
         self.kf.predict(u=np.array([[gyro_rate]]))
         self.rate = gyro_rate - self.bias
         self._dt = dt

@@ -43,6 +43,20 @@ class AxisMap:
         up[AXES[self.up][0]] = AXES[self.up][1]
         return np.vstack([fwd, np.cross(up, fwd), up])
 
+    def quaternion(self) -> tuple:
+        """(x, y, z, w) of the sensor frame's orientation in the body frame (of matrix())."""
+        from scipy.spatial.transform import Rotation
+        return tuple(float(v) for v in Rotation.from_matrix(self.matrix()).as_quat())
+
+
+def pitch_orientation(theta: float, body_sensor: tuple) -> tuple:
+    """(x, y, z, w) of the sensor in the world: pitch theta [rad] about +y, then the mount
+    quaternion (x, y, z, w) of AxisMap.quaternion(). The Hamilton product q_y(theta) * q
+    written out, since it runs for every sample."""
+    bx, by, bz, bw = body_sensor
+    s, c = math.sin(0.5 * theta), math.cos(0.5 * theta)
+    return (c * bx + s * bz, c * by + s * bw, c * bz - s * bx, c * bw - s * by)
+
 
 @dataclass(frozen=True)
 class Estimate:

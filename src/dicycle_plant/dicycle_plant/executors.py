@@ -1,29 +1,232 @@
-"""The executor every dicycle node spins on (DICYCLE_EXECUTOR=single|events, default single).
+"""The executor every dicycle node spins on (DICYCLE_EXECUTOR=lean|single|events, default lean).
 
-rclpy's Python SingleThreadedExecutor rebuilds its wait set in Python on every spin: in the
-single-process graph that was 10 of 23 s under cProfile (_wait_for_ready_callbacks). rclpy's
-C++ EventsExecutor (rclpy.experimental, Jazzy 7.1.6) ran the same single-process graph at
-2.0x instead of 0.94x real time with bit-identical states, but it is not the default: with a
-timer in the node, a best-effort subscription received 5 of 300 messages published at 100 Hz
-from another process (the estimator has both), which stalls the multi-process graph.
+rclpy's SingleThreadedExecutor rebuilds its wait set in Python on every spin: an ExitStack
+entry, a callback-group check and a Task per entity, and two QoS-event waitables per publisher
+and subscription. In the single-process graph that was 10 of 20 s under cProfile, more than all
+the nodes' own work. ``LeanExecutor`` keeps that executor's API and semantics for what the
+dicycle nodes use (subscriptions, timers, services, guard conditions, QoS event handlers,
+plain callbacks on one thread) and does the same rcl wait with a reused wait set, taking and
+calling every ready entity directly. Anything it does not handle itself (a coroutine callback,
+a task or future, a service client, another kind of waitable) goes to the stock
+implementation, so it is never less capable than SingleThreadedExecutor.
+
+rclpy's C++ EventsExecutor (rclpy.experimental, Jazzy 7.1.6) stays opt-in: with a timer in the
+node a best-effort subscription received 5 of 300 messages published at 100 Hz from another
+process, which stalls the multi-process graph.
 """
 from __future__ import annotations
 
+import inspect
 import os
+from typing import NamedTuple
 
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.event_handler import EventHandler
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.subscription import Subscription
 
-KINDS = ("events", "single")
+KINDS = ("lean", "single", "events")
 
 
-def make_executor():
-    kind = os.environ.get("DICYCLE_EXECUTOR", "single")
+class _Plan(NamedTuple):
+    """What one wait covers, built when the executor's set of entities changes."""
+
+    subs: list          # (pointer, Subscription)
+    timers: list        # (pointer, Timer)
+    guards: list        # (pointer, GuardCondition) of the nodes
+    services: list      # (pointer, Service)
+    events: list        # EventHandler
+    handles: list       # every handle, held in use while waiting (as rclpy does)
+    size: tuple         # the wait set's capacities
+
+
+class LeanExecutor(SingleThreadedExecutor):
+    """SingleThreadedExecutor without its per-spin Python bookkeeping (see module docstring).
+
+    One ``spin_once`` waits once and runs every callback that was ready: timers, then
+    subscriptions, guard conditions, services and QoS events. The entity lists and the wait set
+    are rebuilt only when a node or an entity is added or removed (rclpy wakes the executor then).
+    """
+
+    def __init__(self, *, context=None):
+        super().__init__(context=context)
+        self._plan = None
+        self._plan_size = None
+        self._wait_set = None
+        self._coroutine = {}
+
+    def wake(self) -> None:
+        self._plan = None
+        super().wake()
+
+    def add_node(self, node) -> bool:
+        self._plan = None
+        return super().add_node(node)
+
+    def remove_node(self, node) -> None:
+        self._plan = None
+        super().remove_node(node)
+
+    def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False):
+        if self._tasks or self._cb_iter is not None:      # futures or coroutines in flight
+            return super()._spin_once_impl(timeout_sec, wait_condition)
+        plan = self._plan or self._make_plan()
+        if plan is None:
+            return super()._spin_once_impl(timeout_sec, wait_condition)
+        if self._is_shutdown or wait_condition():
+            return None
+        wait_set = self._wait_set
+        entered = []
+        try:
+            for handle in plan.handles:
+                handle.__enter__()
+                entered.append(handle)
+        except InvalidHandle:                       # destroyed meanwhile: rebuild next time
+            self._plan = None
+            return None
+        finally:
+            if len(entered) != len(plan.handles):
+                for handle in entered:
+                    handle.__exit__(None, None, None)
+        try:
+            wait_set.clear_entities()
+            for _, sub in plan.subs:
+                wait_set.add_subscription(sub.handle)
+            for _, srv in plan.services:
+                wait_set.add_service(srv.handle)
+            for _, tmr in plan.timers:
+                wait_set.add_timer(tmr.handle)
+            for _, gc in plan.guards:
+                wait_set.add_guard_condition(gc.handle)
+            wait_set.add_guard_condition(self._guard.handle)
+            wait_set.add_guard_condition(self._sigint_gc.handle)
+            for event in plan.events:
+                event.add_to_wait_set(wait_set)
+            wait_set.wait(-1 if timeout_sec is None or timeout_sec < 0 else int(timeout_sec * 1e9))
+        finally:
+            for handle in entered:
+                handle.__exit__(None, None, None)
+        if self._is_shutdown:
+            return None
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        self._dispatch(plan, wait_set)
+        return None
+
+    def _dispatch(self, plan, wait_set):
+        ready_events = [e for e in plan.events if e.is_ready(wait_set)]
+        ready = wait_set.get_ready_entities("timer")
+        if ready:
+            for pointer, tmr in plan.timers:
+                if pointer in ready:
+                    self._run_timer(tmr)
+        ready = wait_set.get_ready_entities("subscription")
+        if ready:
+            for pointer, sub in plan.subs:
+                if pointer in ready:
+                    self._run_subscription(sub)
+        ready = wait_set.get_ready_entities("guard_condition")
+        if ready and plan.guards:
+            for pointer, gc in plan.guards:
+                if pointer in ready:
+                    self._call(gc.callback)
+        ready = wait_set.get_ready_entities("service")
+        if ready:
+            for pointer, srv in plan.services:
+                if pointer in ready:
+                    self._run_service(srv)
+        for event in ready_events:
+            self._run_event(event)
+
+    def _make_plan(self):
+        """The plan of all nodes' entities, or None when one needs the stock implementation."""
+        subs, timers, guards, services, events = [], [], [], [], []
+        try:
+            for node in self.get_nodes():
+                if next(node.clients, None) is not None:
+                    return None
+                for waitable in node.waitables:
+                    if type(waitable) is not EventHandler:
+                        return None
+                    events.append(waitable)
+                subs.extend((s.handle.pointer, s) for s in node.subscriptions)
+                timers.extend((t.handle.pointer, t) for t in node.timers)
+                guards.extend((g.handle.pointer, g) for g in node.guards)
+                services.extend((v.handle.pointer, v) for v in node.services)
+        except InvalidHandle:
+            return None
+        handles = [e.handle for _, e in subs + timers + guards + services] + events
+        size = (len(subs), len(guards) + 2, len(timers), 0, len(services), len(events))
+        if self._wait_set is None or size != self._plan_size:
+            self._wait_set = _rclpy.WaitSet(*size, self._context.handle)
+            self._plan_size = size
+        self._plan = _Plan(subs, timers, guards, services, events, handles, size)
+        return self._plan
+
+    def _call(self, callback, *args):
+        coroutine = self._coroutine.get(callback)
+        if coroutine is None:
+            coroutine = self._coroutine[callback] = inspect.iscoroutinefunction(callback)
+        if coroutine:
+            return self.create_task(callback, *args)
+        return callback(*args)
+
+    def _run_timer(self, tmr):
+        try:
+            with tmr.handle:
+                if not tmr.handle.is_timer_ready():      # cancelled meanwhile (rcl quirk)
+                    return
+                tmr.handle.call_timer()
+        except InvalidHandle:                             # destroyed by an earlier callback
+            return
+        self._call(tmr.callback)
+
+    def _run_subscription(self, sub):
+        try:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+        except InvalidHandle:
+            return
+        if taken is None:
+            return
+        if sub._callback_type is Subscription.CallbackType.MessageOnly:
+            self._call(sub.callback, taken[0])
+        else:
+            self._call(sub.callback, *taken)
+
+    def _run_service(self, srv):
+        try:
+            with srv.handle:
+                request, header = srv.handle.service_take_request(srv.srv_type.Request)
+        except InvalidHandle:
+            return
+        if header is None:
+            return
+        if inspect.iscoroutinefunction(srv.callback):
+            async def respond():
+                srv.send_response(await srv.callback(request, srv.srv_type.Response()), header)
+            self.create_task(respond)
+            return
+        srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+
+    def _run_event(self, event):
+        data = event.take_data()
+        if data:
+            self._call(event.callback, data)
+
+
+def make_executor(context=None):
+    """The executor named by DICYCLE_EXECUTOR (lean, single or events; default lean)."""
+    kind = os.environ.get("DICYCLE_EXECUTOR", "lean")
     if kind not in KINDS:
         raise ValueError(f"DICYCLE_EXECUTOR must be one of {KINDS}, got {kind!r}")
     if kind == "events":
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor()
-    return SingleThreadedExecutor()
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    return LeanExecutor(context=context)
 
 
 def spin(node, until=None, period: float = 0.1) -> None:

@@ -64,6 +64,8 @@ class PlantNode(Node):
         self._published_wall = OrderedDict()    # stamp_ns -> wall time of its first publish
         self.latencies = deque(maxlen=100_000)  # state publish -> wheel torque of that stamp [s]
         self.started = False
+        self._period_one_wall = None       # wall time [s] of the first state after t = 0
+        self._final_state_wall = None      # wall time [s] of the latest state published
         self._pending_wheel = None
         self._start_timer = self.create_timer(0.01, self._start_when_matched)
         if self.lockstep:
@@ -184,8 +186,12 @@ class PlantNode(Node):
             self._published_wall[self.loop.stamp_ns] = self._last_publish_wall
             while len(self._published_wall) > 1000:
                 self._published_wall.popitem(last=False)
-        self.clock_pub.publish(Clock(clock=stamp))
+        # the state first: it starts the control loop's critical path (clock readers are not on it)
         self.state_pub.publish(msg)
+        self.clock_pub.publish(Clock(clock=stamp))
+        if self.loop.k == 1 and self._period_one_wall is None:
+            self._period_one_wall = self._last_publish_wall
+        self._final_state_wall = self._last_publish_wall
         if self.csv:
             self.csv.write(msg)
 
@@ -198,9 +204,16 @@ class PlantNode(Node):
 
     def finish_summary(self) -> str:
         sim = self.loop.stamp_ns / NS
-        wall = time.monotonic() - self._wall_start
+        wall = (self._final_state_wall or time.monotonic()) - self._wall_start
         return (f"plant finished at t = {sim:.3f} s: simulated {sim:.3f} s in {wall:.3f} s wall since t = 0 "
-                f"(real-time factor {sim / wall:.2f}); {self.latency_summary()}")
+                f"(real-time factor {sim / wall:.2f}); {self.loop_rate_summary()}; {self.latency_summary()}")
+
+    def loop_rate_summary(self) -> str:
+        """Periods per wall second after the first (whose wall time includes every node's start-up)."""
+        if self._period_one_wall is None or self.loop.k < 3:
+            return "no steady loop rate (fewer than 3 periods)"
+        span = self._final_state_wall - self._period_one_wall
+        return f"steady loop rate {(self.loop.k - 1) / span:.1f} periods/s over periods 1-{self.loop.k}"
 
     def latency_summary(self) -> str:
         """Median and p99 [ms] of state publish -> wheel torque arrival for the same stamp."""

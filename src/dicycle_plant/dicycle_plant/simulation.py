@@ -1,7 +1,9 @@
 """Fixed-step integration of the plant with zero-order-hold inputs.
 
 The physics runs at ``physics_rate`` [Hz] (classic 4th-order Runge-Kutta); inputs are held
-constant over each call to :meth:`Simulator.advance`, which is one control period.
+constant over each call to :meth:`Simulator.advance`, which is one control period. The
+integration runs in the numba kernels of fast.py (the same equations as model.py, compiled)
+unless ``compiled=False`` or the terrain is not a built-in one.
 """
 from __future__ import annotations
 
@@ -43,7 +45,7 @@ def initial_state(params, pitch=0.0, rider_angle=0.0, x=0.0, speed=0.0, pitch_ra
 class Simulator:
     """Plant state, simulated time and the ZOH integration loop (no ROS in here)."""
 
-    def __init__(self, params, x0, physics_rate: float = 1000.0):
+    def __init__(self, params, x0, physics_rate: float = 1000.0, compiled: bool = True):
         if not (math.isfinite(physics_rate) and 10.0 <= physics_rate <= 1e6):
             raise ParameterError(f"physics_rate must be in [10, 1e6] Hz, got {physics_rate}")
         self.params = params
@@ -58,6 +60,10 @@ class Simulator:
             raise ParameterError(f"initial state must have {2 * self.n + 1} entries, got {self.x.shape}")
         self.steps = 0
         self.inputs = np.zeros(3)
+        self.kernel = None
+        if compiled:
+            from .fast import kernel_for     # numba loads only where a plant is simulated
+            self.kernel = kernel_for(params)
 
     @property
     def time(self) -> float:
@@ -79,20 +85,32 @@ class Simulator:
             raise ValueError(f"inputs must be 3 finite torques [N·m], got {inputs!r}")
         self.inputs = u
         x, f, p, dt = self.x, self._f, self.params, self.dt
-        for _ in range(n_steps):
-            x = rk4_step(f, self.steps * dt, x, u, p, dt)
-            self.steps += 1
+        if self.kernel is not None:
+            x = self.kernel.advance(x, u, dt, n_steps)
+            self.steps += n_steps
+        else:
+            for _ in range(n_steps):
+                x = rk4_step(f, self.steps * dt, x, u, p, dt)
+                self.steps += 1
         if not np.all(np.isfinite(x)):
             raise SimulationError(f"state diverged at t = {self.time:.6f} s: {x}")
         self.x = x
 
     def energy(self) -> float:
+        if self.kernel is not None:
+            return self.kernel.energy(self.x)
         return energy(self.x, self.params)
+
+    def accelerations(self):
+        """(q_ddot, WheelPath) at the current state and inputs."""
+        if self.kernel is not None:
+            return self.kernel.accelerations(self.x, self.inputs)
+        return self._acc(self.x, self.inputs, self.params)
 
     def outputs(self) -> dict:
         """Ground truth at the current state, named as the PlantState fields (SI units)."""
         x, n = self.x, self.n
-        acc, w = self._acc(x, self.inputs, self.params)
+        acc, w = self.accelerations()
         du, ddu = x[n], acc[0]
         r = self.params.vehicle.wheel_radius if self.full else self.params.pendulum.wheel_radius
         out = {

@@ -1,0 +1,202 @@
+"""LeanExecutor over real DDS: every kind of entity the dicycle nodes use, and the fallbacks."""
+from __future__ import annotations
+
+import time
+
+import pytest
+from ros_helpers import spin_until
+
+import rclpy
+from dicycle_plant.executors import LeanExecutor, make_executor
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Int32
+from std_srvs.srv import SetBool
+
+RELIABLE = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)   # holds a whole burst
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def pair(context, name):
+    """A node on the LeanExecutor and a peer node on rclpy's own executor."""
+    node, peer = Node(f"{name}_lean", context=context), Node(f"{name}_peer", context=context)
+    lean, stock = LeanExecutor(context=context), SingleThreadedExecutor(context=context)
+    lean.add_node(node)
+    stock.add_node(peer)
+    return node, peer, lean, stock
+
+
+def spin_both(lean, stock, condition, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not condition():
+        lean.spin_once(timeout_sec=0.01)
+        stock.spin_once(timeout_sec=0.0)
+    return condition()
+
+
+def matched(pub, count=1):
+    return pub.get_subscription_count() >= count
+
+
+def test_subscriptions_with_and_without_message_info_receive_everything_in_order(context):
+    node, peer, lean, stock = pair(context, "subs")
+    plain, with_info = [], []
+    node.create_subscription(Int32, "numbers", lambda m: plain.append(m.data), RELIABLE)
+    node.create_subscription(Int32, "numbers", lambda m, info: with_info.append((m.data, info)), RELIABLE)
+    pub = peer.create_publisher(Int32, "numbers", RELIABLE)
+    assert spin_both(lean, stock, lambda: matched(pub, 2))
+    for i in range(200):
+        pub.publish(Int32(data=i))
+    assert spin_both(lean, stock, lambda: len(plain) == 200 and len(with_info) == 200)
+    assert plain == list(range(200))
+    assert [d for d, _ in with_info] == list(range(200))
+    assert with_info[0][1]["source_timestamp"] > 0
+
+
+def test_timers_fire_at_their_period_and_a_cancelled_timer_stops(context):
+    node = Node("timers", context=context)
+    executor = LeanExecutor(context=context)
+    executor.add_node(node)
+    fast, slow = [], []
+    fast_timer = node.create_timer(0.01, lambda: fast.append(time.monotonic()))
+    node.create_timer(0.05, lambda: slow.append(time.monotonic()))
+    assert spin_until(node, lambda: len(slow) >= 6, 10.0, executor)
+    assert len(fast) >= 4 * len(slow) - 5               # 5x the rate, minus scheduling slack
+    fast_timer.cancel()
+    stopped_at = len(fast)
+    assert spin_until(node, lambda: len(slow) >= 9, 10.0, executor)
+    assert len(fast) == stopped_at
+
+
+def test_a_service_on_the_lean_executor_answers_a_client_on_the_stock_one(context):
+    node, peer, lean, stock = pair(context, "srv")
+    calls = []
+
+    def on_call(request, response):
+        calls.append(request.data)
+        response.success, response.message = request.data, "on" if request.data else "off"
+        return response
+    node.create_service(SetBool, "power", on_call)
+    client = peer.create_client(SetBool, "power")
+    assert spin_both(lean, stock, client.service_is_ready)
+    future = client.call_async(SetBool.Request(data=True))
+    assert spin_both(lean, stock, future.done)
+    assert future.result().success and future.result().message == "on" and calls == [True]
+
+
+def test_a_client_and_a_coroutine_callback_run_through_the_stock_path(context):
+    """A service client (futures) is not the lean path's: the same executor still serves it."""
+    node, peer, lean, stock = pair(context, "cli")
+    peer.create_service(SetBool, "echo", lambda req, resp: setattr(resp, "success", req.data) or resp)
+    got = []
+
+    async def on_number(msg):
+        got.append(msg.data)
+    node.create_subscription(Int32, "coro", on_number, RELIABLE)
+    pub = peer.create_publisher(Int32, "coro", RELIABLE)
+    client = node.create_client(SetBool, "echo")
+    assert spin_both(lean, stock, lambda: client.service_is_ready() and matched(pub))
+    future = client.call_async(SetBool.Request(data=True))
+    pub.publish(Int32(data=7))
+    assert spin_both(lean, stock, lambda: future.done() and got == [7])
+    assert future.result().success
+
+
+def test_a_coroutine_callback_on_the_lean_path_becomes_a_task(context):
+    node, peer, lean, stock = pair(context, "task")
+    got = []
+
+    async def on_number(msg):
+        got.append(msg.data)
+    node.create_subscription(Int32, "coro", on_number, RELIABLE)
+    pub = peer.create_publisher(Int32, "coro", RELIABLE)
+    assert spin_both(lean, stock, lambda: matched(pub))
+    for i in range(3):
+        pub.publish(Int32(data=i))
+    assert spin_both(lean, stock, lambda: got == [0, 1, 2])
+
+
+def publish_until(lean, stock, pub, msg, condition, timeout=10.0):
+    """Publish msg every 50 ms until condition() (a subscription may still be matching)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not condition():
+        pub.publish(msg)
+        spin_both(lean, stock, condition, timeout=0.05)
+    return condition()
+
+
+def test_entities_created_and_destroyed_while_spinning_are_picked_up(context):
+    node, peer, lean, stock = pair(context, "dyn")
+    first, second = [], []
+    pub = peer.create_publisher(Int32, "dyn", RELIABLE)
+    holder = {}
+
+    def swap(msg):                # destroys its own subscription from inside its callback
+        first.append(msg.data)
+        node.destroy_subscription(holder["sub"])
+        node.create_subscription(Int32, "dyn", lambda m: second.append(m.data), RELIABLE)
+    holder["sub"] = node.create_subscription(Int32, "dyn", swap, RELIABLE)
+    assert publish_until(lean, stock, pub, Int32(data=1), lambda: first)
+    assert publish_until(lean, stock, pub, Int32(data=2), lambda: 2 in second)
+    assert first == [1]           # the destroyed subscription got nothing more
+    assert holder["sub"] not in list(node.subscriptions)
+
+
+def test_a_guard_condition_callback_runs_when_triggered(context):
+    node = Node("guard", context=context)
+    executor = LeanExecutor(context=context)
+    executor.add_node(node)
+    hits = []
+    gc = node.create_guard_condition(lambda: hits.append(1))
+    gc.trigger()
+    assert spin_until(node, lambda: hits == [1], 5.0, executor)
+    executor.spin_once(timeout_sec=0.05)
+    assert hits == [1]                   # taken once
+
+
+def test_the_incompatible_qos_event_reaches_its_callback(context):
+    node, peer, lean, stock = pair(context, "qos")
+    events = []
+    transient = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    node.create_subscription(Int32, "qos", lambda m: None, transient,
+                             event_callbacks=SubscriptionEventCallbacks(incompatible_qos=events.append))
+    peer.create_publisher(Int32, "qos", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    assert spin_both(lean, stock, lambda: events)
+    assert events[0].total_count >= 1
+
+
+def test_spin_returns_when_the_context_shuts_down(context):
+    node = Node("shutdown", context=context)
+    executor = LeanExecutor(context=context)
+    executor.add_node(node)
+    node.create_timer(0.01, lambda: rclpy.try_shutdown(context=context))
+    started = time.monotonic()
+    executor.spin()                      # leaves once the context is shut down
+    assert time.monotonic() - started < 5.0
+
+
+@pytest.mark.parametrize("kind, cls", [("lean", LeanExecutor), ("single", SingleThreadedExecutor)])
+def test_the_environment_picks_the_executor(context, monkeypatch, kind, cls):
+    monkeypatch.setenv("DICYCLE_EXECUTOR", kind)
+    assert type(make_executor(context=context)) is cls
+
+
+def test_the_lean_executor_is_the_default(context, monkeypatch):
+    monkeypatch.delenv("DICYCLE_EXECUTOR", raising=False)
+    assert type(make_executor(context=context)) is LeanExecutor
+
+
+def test_an_unknown_executor_is_refused(monkeypatch):
+    monkeypatch.setenv("DICYCLE_EXECUTOR", "fastest")
+    with pytest.raises(ValueError, match="DICYCLE_EXECUTOR must be one of"):
+        make_executor()
