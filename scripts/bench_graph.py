@@ -15,6 +15,7 @@ Prints both loop rates, their ratio and the real-time factor. Not a test: number
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import subprocess
@@ -64,10 +65,12 @@ def echo(index: int, seconds: float) -> int:
                 pub.publish(PlantState(step=laps["seq"], model="ring"))
                 last_probe = time.monotonic()
             executor.spin_once(timeout_sec=0.05)
-        start, n0 = time.monotonic(), laps["n"]
+        start, n0, cpu0 = time.monotonic(), laps["n"], time.process_time()
         while time.monotonic() - start < seconds:
             executor.spin_once(timeout_sec=0.05)
-        print(f"RING {(laps['n'] - n0) / (time.monotonic() - start):.1f}", flush=True)
+        trips = laps["n"] - n0
+        print(f"RING {trips / (time.monotonic() - start):.1f} CPU_MS {(time.process_time() - cpu0) / trips * 1e3:.4f}",
+              flush=True)
     else:
         try:
             executor.spin()
@@ -78,7 +81,8 @@ def echo(index: int, seconds: float) -> int:
     return 0
 
 
-def ring_rate(seconds: float, executor: str) -> float:
+def ring_rate(seconds: float, executor: str):
+    """(round trips/s, CPU ms per hop of one echo process: all its threads, DDS's included)."""
     env = {**os.environ, "DICYCLE_EXECUTOR": executor}
     procs = [subprocess.Popen([sys.executable, __file__, "--echo", str(i), "--seconds", str(seconds)],
                               stdout=subprocess.PIPE, text=True, env=env) for i in range(RING)]
@@ -86,31 +90,73 @@ def ring_rate(seconds: float, executor: str) -> float:
     for p in procs[1:]:
         p.send_signal(2)
         p.wait(timeout=10)
-    match = re.search(r"RING ([\d.]+)", out)
+    match = re.search(r"RING ([\d.]+) CPU_MS ([\d.]+)", out)
     if not match:
         raise RuntimeError(f"ring gave no rate: {out}")
-    return float(match.group(1))
+    return float(match.group(1)), float(match.group(2))
 
 
-def graph_run(mode: str, duration: float, run_dir: str, executor: str) -> str:
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time [s] of a process, all its threads (/proc/PID/stat)."""
+    with open(f"/proc/{pid}/stat", encoding="ascii") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def sample_cpu(pids_file: str, proc, period: float = 0.25) -> list:
+    """[(wall s, {node: CPU s})] every `period` s while `proc` runs."""
+    samples = []
+    while proc.poll() is None and not os.path.exists(pids_file):
+        time.sleep(0.05)
+    try:
+        with open(pids_file, encoding="utf-8") as fh:
+            pids = json.load(fh)
+    except OSError:
+        return samples
+    while proc.poll() is None:
+        try:
+            samples.append((time.monotonic(), {n: cpu_seconds(p) for n, p in pids.items()}))
+        except OSError:                               # a node has exited: the run is ending
+            break
+        time.sleep(period)
+    return samples
+
+
+def busy_cpu(samples: list):
+    """(CPU s per node, wall s) over the middle half of the sampling intervals in which the
+    plant was working (> 5 % CPU): the steady loop, not start-up or shut-down."""
+    spans = [(t1 - t0, {n: c1[n] - c0[n] for n in c1}) for (t0, c0), (t1, c1) in zip(samples, samples[1:])]
+    busy = [sp for sp in spans if sp[1]["plant"] > 0.05 * sp[0]]
+    middle = busy[len(busy) // 4: len(busy) - len(busy) // 4]
+    if not middle:
+        return {}, 0.0
+    return {n: sum(sp[1][n] for sp in middle) for n in middle[0][1]}, sum(sp[0] for sp in middle)
+
+
+def graph_run(mode: str, duration: float, run_dir: str, executor: str):
+    """(plant log, CPU s per node, wall s of that CPU sample) of one graph run."""
     env = {**os.environ, "DICYCLE_EXECUTOR": executor}
-    out = subprocess.run([sys.executable, os.path.join(HERE, "graph.py"), "--mode", mode, "--duration",
-                          str(duration), "--run-dir", run_dir], capture_output=True, text=True, timeout=600,
-                         env=env)
-    if out.returncode != 0:
-        raise RuntimeError(f"graph run failed: {out.stdout}{out.stderr}")
+    proc = subprocess.Popen([sys.executable, os.path.join(HERE, "graph.py"), "--mode", mode, "--duration",
+                             str(duration), "--run-dir", run_dir], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=env)
+    cpu, wall = busy_cpu(sample_cpu(os.path.join(run_dir, "pids.json"), proc))
+    out, _ = proc.communicate(timeout=600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"graph run failed: {out}")
     with open(os.path.join(run_dir, "plant.log"), encoding="utf-8") as fh:
-        return fh.read()
+        return fh.read(), cpu, wall
 
 
 def lockstep(duration: float, run_dir: str, executor: str):
-    """(steady periods/s, real-time factor since t = 0) of one lockstep run."""
-    log = graph_run("lockstep", duration, run_dir, executor)
+    """(steady periods/s, real-time factor since t = 0, {node: CPU ms per period}) of one run."""
+    log, cpu, wall = graph_run("lockstep", duration, run_dir, executor)
     rtf = re.search(r"real-time factor ([\d.]+)", log)
     rate = re.search(r"steady loop rate ([\d.]+) periods/s", log)
     if not (rtf and rate):
         raise RuntimeError(f"plant log without timing: {log}")
-    return float(rate.group(1)), float(rtf.group(1))
+    loop = float(rate.group(1))
+    per_period = {n: c / (wall * loop) * 1e3 for n, c in cpu.items()} if wall else {}
+    return loop, float(rtf.group(1)), per_period
 
 
 def main() -> int:
@@ -125,20 +171,27 @@ def main() -> int:
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
         for executor in ("lean", "single"):
-            ring = ring_rate(args.seconds, executor)
-            loop, rtf = lockstep(args.duration, os.path.join(tmp, f"lockstep-{executor}"), executor)
-            rows[executor] = (ring, loop, rtf)
-        rt_log = graph_run("realtime", min(args.duration, 10.0), os.path.join(tmp, "realtime"), "lean")
-        lat = re.search(r"latency over (\d+) periods: median ([\d.]+) ms, p99 ([\d.]+) ms", rt_log)
-    print(f"{'executor':<34} {'bare ring of 4 [trips/s]':>25} {'closed loop [periods/s]':>24} "
-          f"{'ratio':>6} {'real-time factor':>17}")
-    for executor, (ring, loop, rtf) in rows.items():
+            ring, hop_cpu = ring_rate(args.seconds, executor)
+            loop, rtf, cpu = lockstep(args.duration, os.path.join(tmp, f"lockstep-{executor}"), executor)
+            rows[executor] = (ring, hop_cpu, loop, rtf, cpu)
+        rt_log, _, _ = graph_run("realtime", min(args.duration, 10.0), os.path.join(tmp, "realtime"), "lean")
+        lat = re.search(r"latency over (\d+) periods from t = 1 s: median ([\d.]+) ms, p99 ([\d.]+) ms", rt_log)
+    print(f"{'executor':<30} {'bare ring of 4':>16} {'closed loop':>15} {'ratio':>6} {'real-time':>10}")
+    print(f"{'':<30} {'[trips/s]':>16} {'[periods/s]':>15} {'':>6} {'factor':>10}")
+    for executor, (ring, hop_cpu, loop, rtf, cpu) in rows.items():
         name = {"lean": "LeanExecutor (the graph's)", "single": "rclpy SingleThreadedExecutor"}[executor]
-        print(f"{name:<34} {ring:>25.1f} {loop:>24.1f} {loop / ring:>6.3f} {rtf:>17.2f}")
+        print(f"{name:<30} {ring:>16.1f} {loop:>15.1f} {loop / ring:>6.3f} {rtf:>10.2f}")
     print("goal: ratio >= 0.8 (closed loop: plant -> frame IMU -> estimator -> controller -> plant in "
           "lockstep at 100 Hz, steady rate after period 1; real-time factor since t = 0)")
+    print("CPU time [ms], all threads of each process (DDS's included), per hop of one ring process "
+          "and per period of each graph node, 2 cores:")
+    for executor, (ring, hop_cpu, loop, rtf, cpu) in rows.items():
+        total = sum(cpu.values())
+        nodes = "  ".join(f"{n} {c:.3f}" for n, c in cpu.items())
+        print(f"  {executor:<7} ring hop {hop_cpu:.3f} | loop: {nodes}  total {total:.3f} "
+              f"(>= {total / 2:.3f} ms per period on 2 cores)")
     if lat:
-        print(f"realtime state -> torque latency (LeanExecutor): median {float(lat.group(2)):.3f} ms, "
+        print(f"realtime state -> torque latency from t = 1 s (LeanExecutor): median {float(lat.group(2)):.3f} ms, "
               f"p99 {float(lat.group(3)):.3f} ms over {lat.group(1)} periods (goal p99 <= 2 ms)")
     else:
         print("realtime latency: not found in the plant log")

@@ -150,7 +150,8 @@ class EstimatorNode(Node):
         if est is None:
             return
         self.tilt_pub.publish(tilt_message(msg, est, self.tracker))
-        self.imu_pub.publish(orientation_message(msg, est, self.body_sensor))
+        if self.imu_pub.get_subscription_count():       # off the control loop: only for readers
+            self.imu_pub.publish(orientation_message(msg, est, self.body_sensor))
 
 
 def main(args=None):

@@ -95,10 +95,12 @@ class ImuNode(Node):
         self._publish(imu_msg, enc_msg)
 
     def _publish(self, imu_msg, enc_msg):
-        if enc_msg is not None:
+        # every state is sampled (the noise streams stay the same), published only to readers
+        if enc_msg is not None and self.enc_pub.get_subscription_count():
             self.enc_pub.publish(enc_msg)
-        self.pub.publish(imu_msg)
-        self.published += 1
+        if self.pub.get_subscription_count():
+            self.pub.publish(imu_msg)
+            self.published += 1
 
 
 def main(args=None):

@@ -31,6 +31,11 @@ from .simulation import SimulationError
 from .summary import StateCsvWriter
 
 
+# Latencies count from t = 1 s: before it the estimator and the controller wait for their first
+# encoder sample (up to encoder_wait), which is start-up, not the loop's latency.
+LATENCY_FROM_NS = NS
+
+
 def to_time(stamp_ns: int) -> Time:
     return Time(sec=stamp_ns // NS, nanosec=stamp_ns % NS)
 
@@ -62,7 +67,7 @@ class PlantNode(Node):
         self._wall_start = time.monotonic()
         self.failed = None
         self._published_wall = OrderedDict()    # stamp_ns -> wall time of its first publish
-        self.latencies = deque(maxlen=100_000)  # state publish -> wheel torque of that stamp [s]
+        self.latencies = deque(maxlen=100_000)  # state publish -> wheel torque of that stamp [s], t >= 1 s
         self.started = False
         self._period_one_wall = None       # wall time [s] of the first state after t = 0
         self._final_state_wall = None      # wall time [s] of the latest state published
@@ -88,7 +93,7 @@ class PlantNode(Node):
         if self.done or not self.started:
             return
         sent = self._published_wall.pop(from_time(msg.header.stamp), None)
-        if sent is not None:
+        if sent is not None and from_time(msg.header.stamp) >= LATENCY_FROM_NS:
             self.latencies.append(time.monotonic() - sent)
         valid = self.loop.valid_wheel(msg.torque)
         if not valid:
@@ -216,11 +221,11 @@ class PlantNode(Node):
         return f"steady loop rate {(self.loop.k - 1) / span:.1f} periods/s over periods 1-{self.loop.k}"
 
     def latency_summary(self) -> str:
-        """Median and p99 [ms] of state publish -> wheel torque arrival for the same stamp."""
+        """Median and p99 [ms] of state publish -> wheel torque arrival for the same stamp, t >= 1 s."""
         if not self.latencies:
-            return "no torque answered a state"
+            return "no torque answered a state from t = 1 s on"
         lat = np.asarray(self.latencies) * 1e3
-        return (f"state -> torque latency over {lat.size} periods: median {np.median(lat):.3f} ms, "
+        return (f"state -> torque latency over {lat.size} periods from t = 1 s: median {np.median(lat):.3f} ms, "
                 f"p99 {np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms")
 
     def _publish_diagnostics(self):
