@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -162,8 +164,9 @@ def lockstep(duration: float, run_dir: str, executor: str):
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--echo", type=int, help=argparse.SUPPRESS)
-    parser.add_argument("--seconds", type=float, default=10.0, help="ring measuring time [s wall]")
+    parser.add_argument("--seconds", type=float, default=5.0, help="ring measuring time [s wall]")
     parser.add_argument("--duration", type=float, default=20.0, help="closed-loop simulated time [s]")
+    parser.add_argument("--repeat", type=int, default=3, help="ring / closed-loop pairs per executor")
     args = parser.parse_args()
     if args.echo is not None:
         return echo(args.echo, args.seconds)
@@ -171,21 +174,33 @@ def main() -> int:
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
         for executor in ("lean", "single"):
-            ring, hop_cpu = ring_rate(args.seconds, executor)
-            loop, rtf, cpu = lockstep(args.duration, os.path.join(tmp, f"lockstep-{executor}"), executor)
-            rows[executor] = (ring, hop_cpu, loop, rtf, cpu)
+            runs = []
+            for r in range(args.repeat):         # ring and loop alternate: load hits both alike
+                ring, hop_cpu = ring_rate(args.seconds, executor)
+                loop, rtf, cpu = lockstep(args.duration, os.path.join(tmp, f"lockstep-{executor}-{r}"),
+                                          executor)
+                runs.append((ring, hop_cpu, loop, rtf, cpu))
+            rows[executor] = runs
         rt_log, _, _ = graph_run("realtime", min(args.duration, 10.0), os.path.join(tmp, "realtime"), "lean")
         lat = re.search(r"latency over (\d+) periods from t = 1 s: median ([\d.]+) ms, p99 ([\d.]+) ms", rt_log)
-    print(f"{'executor':<30} {'bare ring of 4':>16} {'closed loop':>15} {'ratio':>6} {'real-time':>10}")
-    print(f"{'':<30} {'[trips/s]':>16} {'[periods/s]':>15} {'':>6} {'factor':>10}")
-    for executor, (ring, hop_cpu, loop, rtf, cpu) in rows.items():
+    print(f"medians of {args.repeat} alternating ring / closed-loop runs per executor (ratio: min-max of the "
+          "runs' own ratios)")
+    print(f"{'executor':<30} {'bare ring of 4':>15} {'closed loop':>12} {'ratio':>6} {'(min-max)':>12} "
+          f"{'real-time':>10}")
+    print(f"{'':<30} {'[trips/s]':>15} {'[periods/s]':>12} {'':>6} {'':>12} {'factor':>10}")
+    for executor, runs in rows.items():
         name = {"lean": "LeanExecutor (the graph's)", "single": "rclpy SingleThreadedExecutor"}[executor]
-        print(f"{name:<30} {ring:>16.1f} {loop:>15.1f} {loop / ring:>6.3f} {rtf:>10.2f}")
+        ring, loop, rtf = (statistics.median(r[i] for r in runs) for i in (0, 2, 3))
+        ratios = [r[2] / r[0] for r in runs]
+        print(f"{name:<30} {ring:>15.1f} {loop:>12.1f} {loop / ring:>6.3f} "
+              f"{f'({min(ratios):.3f}-{max(ratios):.3f})':>12} {rtf:>10.2f}")
     print("goal: ratio >= 0.8 (closed loop: plant -> frame IMU -> estimator -> controller -> plant in "
           "lockstep at 100 Hz, steady rate after period 1; real-time factor since t = 0)")
     print("CPU time [ms], all threads of each process (DDS's included), per hop of one ring process "
-          "and per period of each graph node, 2 cores:")
-    for executor, (ring, hop_cpu, loop, rtf, cpu) in rows.items():
+          "and per period of each graph node (medians), 2 cores:")
+    for executor, runs in rows.items():
+        hop_cpu = statistics.median(r[1] for r in runs)
+        cpu = {n: statistics.median(r[4].get(n, math.nan) for r in runs) for n in runs[0][4]}
         total = sum(cpu.values())
         nodes = "  ".join(f"{n} {c:.3f}" for n, c in cpu.items())
         print(f"  {executor:<7} ring hop {hop_cpu:.3f} | loop: {nodes}  total {total:.3f} "
