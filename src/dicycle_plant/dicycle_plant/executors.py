@@ -8,7 +8,9 @@ dicycle nodes use (subscriptions, timers, services, guard conditions, QoS event 
 plain callbacks on one thread) and does the same rcl wait with a reused wait set, taking and
 calling every ready entity directly. Anything it does not handle itself (a coroutine callback,
 a task or future, a service client, another kind of waitable) goes to the stock
-implementation, so it is never less capable than SingleThreadedExecutor.
+implementation, so it is never less capable than SingleThreadedExecutor. Measured with
+scripts/bench_graph.sh: a ring of 4 echo processes 754 -> 1161 round trips/s, the closed loop
+270 -> 458 periods/s (docs/performance.md).
 
 rclpy's C++ EventsExecutor (rclpy.experimental, Jazzy 7.1.6) stays opt-in: with a timer in the
 node a best-effort subscription received 5 of 300 messages published at 100 Hz from another
@@ -165,9 +167,10 @@ class LeanExecutor(SingleThreadedExecutor):
         return self._plan
 
     def _call(self, callback, *args):
-        coroutine = self._coroutine.get(callback)
+        key = getattr(callback, "__func__", callback)     # bound methods are made anew
+        coroutine = self._coroutine.get(key)
         if coroutine is None:
-            coroutine = self._coroutine[callback] = inspect.iscoroutinefunction(callback)
+            coroutine = self._coroutine[key] = inspect.iscoroutinefunction(callback)
         if coroutine:
             return self.create_task(callback, *args)
         return callback(*args)
