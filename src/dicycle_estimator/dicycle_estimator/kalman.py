@@ -138,6 +138,7 @@ class TiltKalman:
         self.state_names = ("theta", "gyro_bias") + (("speed", "accel") if odometry else ())
         n = len(self.state_names)
         self.kf = KalmanFilter(dim_x=n, dim_z=1, dim_u=1)
+        self.kf.inv = np.reciprocal       # filterpy's inverse hook: S is 1x1 for every update here
         self.h_accel = np.zeros((1, n))
         self.h_accel[0, 0] = 1.0
         if odometry:
