@@ -111,18 +111,25 @@ def test_a_client_and_a_coroutine_callback_run_through_the_stock_path(context):
     assert future.result().success
 
 
-def test_a_coroutine_callback_on_the_lean_path_becomes_a_task(context):
+def test_a_coroutine_callback_becomes_a_task_and_the_lean_path_resumes_after_it(context, monkeypatch):
     node, peer, lean, stock = pair(context, "task")
-    got = []
+    got, plain, lean_waits = [], [], []
 
     async def on_number(msg):
         got.append(msg.data)
     node.create_subscription(Int32, "coro", on_number, RELIABLE)
-    pub = peer.create_publisher(Int32, "coro", RELIABLE)
-    assert spin_both(lean, stock, lambda: matched(pub))
+    node.create_subscription(Int32, "plain", lambda m: plain.append(m.data), RELIABLE)
+    pub, pub_plain = peer.create_publisher(Int32, "coro", RELIABLE), peer.create_publisher(Int32, "plain", RELIABLE)
+    assert spin_both(lean, stock, lambda: matched(pub) and matched(pub_plain))
     for i in range(3):
         pub.publish(Int32(data=i))
     assert spin_both(lean, stock, lambda: got == [0, 1, 2])
+    dispatch = LeanExecutor._dispatch
+    monkeypatch.setattr(LeanExecutor, "_dispatch", lambda self, *a: lean_waits.append(1) or dispatch(self, *a))
+    for i in range(3):
+        pub_plain.publish(Int32(data=i))
+    assert spin_both(lean, stock, lambda: plain == [0, 1, 2])
+    assert lean_waits and not lean._tasks            # served by the lean path again
 
 
 def publish_until(lean, stock, pub, msg, condition, timeout=10.0):

@@ -71,12 +71,24 @@ class LeanExecutor(SingleThreadedExecutor):
         super().remove_node(node)
 
     def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False):
-        if self._tasks or self._cb_iter is not None:      # futures or coroutines in flight
-            return super()._spin_once_impl(timeout_sec, wait_condition)
+        if self._tasks:
+            with self._tasks_lock:          # the stock path keeps each finished handler's Task
+                self._tasks = [entry for entry in self._tasks if not entry[0].done()]
+            if self._tasks:                 # futures or coroutines in flight
+                return super()._spin_once_impl(timeout_sec, wait_condition)
         plan = self._plan or self._make_plan()
         if plan is None:
             return super()._spin_once_impl(timeout_sec, wait_condition)
+        # Back from the stock path: drop its generator. What it had not yet yielded stays ready
+        # (data, timers, events), except guard conditions, which it marked triggered.
+        self._cb_iter = None
         if self._is_shutdown or wait_condition():
+            return None
+        triggered = [gc for _, gc in plan.guards if gc._executor_triggered]
+        if triggered:
+            for gc in triggered:
+                gc._executor_triggered = False
+                self._call(gc.callback)
             return None
         wait_set = self._wait_set
         entered = []
