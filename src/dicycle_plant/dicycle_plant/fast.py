@@ -306,6 +306,11 @@ class Kernel:
         else:
             self._advance, self._acc = simplified_advance, simplified_accelerations
             self._energy = simplified_energy
+        # load the machine code now (from the disk cache: about 0.5 s), not in the first period
+        x = np.zeros(7 if self.full else 5)
+        self.advance(x, np.zeros(3), 1e-3, 0)
+        self.accelerations(x, np.zeros(3))
+        self.energy(x)
 
     def advance(self, x, u, dt: float, n_steps: int) -> np.ndarray:
         return self._advance(x, u, self.p, self.terrain, dt, n_steps)
@@ -334,11 +339,7 @@ def warm() -> None:
     full = FullModelParams()
     for params in (full, SimplifiedModelParams.from_full(full)):
         for terrain in (np.zeros(5), np.array([1.0, 0.05, 1.2, 1.5, 8.0])):
-            k = Kernel(params, terrain)
-            x = np.zeros(7 if k.full else 5)
-            k.advance(x, np.zeros(3), 1e-3, 1)
-            k.accelerations(x, np.zeros(3))
-            k.energy(x)
+            Kernel(params, terrain).advance(np.zeros(7 if params is full else 5), np.zeros(3), 1e-3, 1)
 
 
 if __name__ == "__main__":
