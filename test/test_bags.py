@@ -199,3 +199,68 @@ def test_an_external_rider_profile_drives_the_plant_deterministically(tmp_path):
     for k in range(1, 200):
         t_prev = (k - 1) * 0.01
         assert applied[k * 10_000_000] == pytest.approx(10.0 * math.sin(2 * math.pi * 1.1 * t_prev), abs=1e-9), k
+
+
+KILLED_WRITER = r"""
+import sys, time
+from dicycle_analysis.bags import BagWriter, dicycle_typestore
+from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
+from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
+path, storage, flush = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
+store = dicycle_typestore()
+msg = store.types["dicycle_msgs/msg/WheelTorque"]
+bag = BagWriter(path, storage, typestore=store)
+bag.add_topic("/wheel_torque", "dicycle_msgs/msg/WheelTorque")
+for k in range(8):
+    if k == 5 and flush:
+        bag.flush()
+    m = msg(header=Header(stamp=Time(sec=k, nanosec=0), frame_id=""), torque=float(k), motor_current=0.0,
+            controller_state=2)
+    bag.write("/wheel_torque", bytes(store.serialize_cdr(m, m.__msgtype__)))
+print("written", flush=True)
+time.sleep(60)
+"""
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+@pytest.mark.parametrize("flush", [True, False])
+def test_a_writer_killed_with_sigkill_leaves_what_it_flushed(tmp_path, storage, flush):
+    from dicycle_analysis.bags import salvage
+    path = tmp_path / "bag"
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_WRITER, str(path), storage, "1" if flush else "0"],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "written"
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    with pytest.raises(BagError):
+        list(read_messages(path))                  # no metadata, no summary: not a closed bag
+    messages, _ = salvage(path)
+    # the 5 messages written before the flush survive; without a flush nothing reached the file
+    assert [header_stamp_ns(m.raw) for m in messages] == ([k * 1_000_000_000 for k in range(5)] if flush else [])
+    assert all(m.topic == "/wheel_torque" for m in messages)
+
+
+def test_the_recorder_killed_with_sigkill_loses_nothing_older_than_its_flush_period(tmp_path):
+    from dicycle_analysis.bags import salvage
+    from dicycle_msgs.msg import WheelTorque
+    node = Node("torque_source")
+    pub = node.create_publisher(WheelTorque, "wheel_torque", QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    bag = tmp_path / "bag"
+    try:
+        with node_process("dicycle_analysis", "recorder", [("bag_path", str(bag)), ("topics", "/wheel_torque"),
+                                                          ("flush_period", 0.2)], tmp_path / "recorder.log") as proc:
+            assert spin_until(node, lambda: pub.get_subscription_count() >= 1, timeout=30.0)
+            for k in range(100):
+                msg = WheelTorque(torque=float(k))
+                msg.header.stamp.sec = k
+                pub.publish(msg)
+            assert pub.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
+            spin_until(node, lambda: False, timeout=0.6)   # three flush periods after the last ack
+            proc.kill()
+            proc.wait(timeout=10)
+    finally:
+        node.destroy_node()
+    messages, _ = salvage(bag)
+    assert sorted(header_stamp_ns(m.raw) for m in messages) == [k * 1_000_000_000 for k in range(100)]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import sqlite3
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +22,8 @@ from pathlib import Path
 import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -118,6 +121,18 @@ class BagWriter:
         self._writer.write(self._connections[topic], stamp, raw)
         self.counts[topic] += 1
 
+    def flush(self) -> None:
+        """Hand everything written so far to the operating system, so that a process killed
+        with SIGKILL leaves it readable (salvage): MCAP closes its pending chunk (rosbags keeps
+        up to 1 MiB in memory), sqlite3 commits (rosbags commits only at close)."""
+        storage = self._writer.storage if self._writer is not None else None
+        if isinstance(storage, McapWriter):
+            if storage.chunk.msgs:                # a chunk holding messages, not only schemas
+                storage.close_chunk()
+            storage.bio.flush()
+        elif isinstance(storage, Sqlite3Writer):
+            storage.conn.commit()
+
     def close(self) -> None:
         if self._writer is not None:
             self._writer.close()
@@ -143,10 +158,10 @@ def open_reader(path, typestore=None) -> AnyReader:
     path = Path(path)
     if not path.exists():
         raise BagError(f"bag {path} does not exist")
-    reader = AnyReader([path], default_typestore=typestore or dicycle_typestore())
     try:
+        reader = AnyReader([path], default_typestore=typestore or dicycle_typestore())
         reader.open()
-    except Exception as err:
+    except Exception as err:       # e.g. no metadata.yaml: a writer that died before closing
         raise BagError(f"cannot open bag {path}: {err}") from err
     return reader
 
@@ -218,12 +233,15 @@ def _string(body: bytes, pos: int):
 def salvage_mcap(path) -> tuple[list, str]:
     """Read what a damaged MCAP file still holds, record by record (no summary, no index
     needed, the last uncompressed chunk read up to the cut): (messages as BagMessage, where it
-    stopped). rosbags writes 1 MiB chunks, so a recorder killed with SIGKILL loses its last
-    chunk (still in memory); SIGINT/SIGTERM close the bag completely."""
+    stopped). rosbags keeps up to 1 MiB in its pending chunk; the recorder flushes it every
+    flush_period, so a recorder killed with SIGKILL loses at most that much time of data;
+    SIGINT/SIGTERM close the bag completely."""
     files = sorted(Path(path).glob("*.mcap")) if Path(path).is_dir() else [Path(path)]
     if not files:
         raise BagError(f"no .mcap file in {path}")
     buf = files[0].read_bytes()
+    if not buf:
+        return [], "empty file: its writer died before handing anything to the OS"
     if not buf.startswith(b"\x89MCAP"):
         raise BagError(f"{files[0]} is not an MCAP file (bad magic)")
     schemas, channels, out = {}, {}, []
@@ -267,3 +285,29 @@ def salvage_mcap(path) -> tuple[list, str]:
         else:
             why = "stopped in a cut record"
     return out, why
+
+
+def salvage_sqlite3(path) -> tuple[list, str]:
+    """The committed messages of a sqlite3 bag whose writer died before closing it (no
+    metadata.yaml): (messages as BagMessage, note)."""
+    files = sorted(Path(path).glob("*.db3")) if Path(path).is_dir() else [Path(path)]
+    if not files:
+        raise BagError(f"no .db3 file in {path}")
+    try:
+        # read-write: sqlite rolls back the journal of the transaction the dead writer left open
+        with sqlite3.connect(files[0]) as conn:
+            rows = conn.execute("SELECT topics.name, topics.type, messages.timestamp, messages.data "
+                                "FROM messages JOIN topics ON messages.topic_id = topics.id "
+                                "ORDER BY messages.timestamp").fetchall()
+    except sqlite3.Error as err:
+        raise BagError(f"{files[0]} is not a readable rosbag2 sqlite3 file: {err}") from err
+    return [BagMessage(topic, msgtype, stamp, bytes(data)) for topic, msgtype, stamp, data in rows], \
+        "committed rows of the sqlite3 file"
+
+
+def salvage(path) -> tuple[list, str]:
+    """What a bag that cannot be opened normally still holds (MCAP or sqlite3)."""
+    folder = Path(path)
+    if folder.is_dir() and any(folder.glob("*.db3")) or folder.suffix == ".db3":
+        return salvage_sqlite3(path)
+    return salvage_mcap(path)

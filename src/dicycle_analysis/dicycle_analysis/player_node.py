@@ -21,7 +21,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from .bags import message_class as get_message
-from .bags import BEST_EFFORT_TOPICS, BagError, read_messages, salvage_mcap
+from .bags import BEST_EFFORT_TOPICS, BagError, read_messages, salvage
 
 PARAMETERS = {
     "bag_path": (str, "", "bag folder to replay", None, None),
@@ -36,12 +36,12 @@ PARAMETERS = {
 
 
 def load_messages(path, topics, log):
-    """All messages of the selection, in stamp order; a damaged MCAP bag yields what is readable."""
+    """All messages of the selection, in stamp order; a damaged bag yields what is readable."""
     try:
         return list(read_messages(path, topics)), ""
     except BagError as err:
         try:
-            salvaged, why = salvage_mcap(path)
+            salvaged, why = salvage(path)
         except Exception:
             raise err from None
         msgs = sorted((m for m in salvaged if topics is None or m.topic in topics), key=lambda m: m.stamp_ns)

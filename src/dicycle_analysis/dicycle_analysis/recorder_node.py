@@ -6,7 +6,9 @@ Writes      ``bag_path`` (a new folder), stamps = the stamps the data carry, the
             the bag's metadata (``metadata_json``), the bag closed cleanly on SIGINT/SIGTERM
 
 Each message is written as it arrives, so a stop loses nothing that was received; the per-
-topic counts are logged when the bag is closed.
+topic counts are logged when the bag is closed. Every ``flush_period`` the written data goes to
+the operating system, so a recorder killed with SIGKILL loses at most that last stretch
+(bags.salvage reads the rest).
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ import rclpy
 from dicycle_plant.executors import make_executor
 from dicycle_plant.params import ParameterError
 from dicycle_plant.ros_params import declare_from_table, package_defaults, refuse_live_changes
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -34,6 +37,7 @@ PARAMETERS = {
     "storage": (str, "", "'mcap' or 'sqlite3'", None, None),
     "topics": (str, "", "comma-separated absolute topic names, '' = every dicycle topic", None, None),
     "metadata_json": (str, "", "JSON object stored in the bag's custom_data (scenario, seed, ...)", None, None),
+    "flush_period": (float, "s", "hand the written data to the OS this often (wall time): what a SIGKILL can lose", 0.05, 60.0),
 }
 
 
@@ -70,7 +74,13 @@ class RecorderNode(Node):
             # relative names (all but /clock), so a namespace remap moves the recorder with its graph
             name = topic if topic == "/clock" else topic[1:]
             self.create_subscription(get_message(msgtype), name, self._writer_for(topic), qos, raw=True)
-        self.get_logger().info(f"recording {len(wanted)} topics to {v['bag_path']} ({v['storage']})")
+        self.create_timer(v["flush_period"], self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"recording {len(wanted)} topics to {v['bag_path']} ({v['storage']}), "
+                               f"flushed every {v['flush_period']:g} s")
+
+    def _flush(self):
+        if not self.closed:
+            self.bag.flush()
 
     def _writer_for(self, topic):
         def write(raw: bytes):
