@@ -158,6 +158,29 @@ def test_the_imu_only_path_on_a_real_device_bag(tmp_path):
     assert r["sources"]["imu"]["samples"] > 1000
 
 
+OUTSIDE = Path(SHARED) / "outside_data"
+# the mount each bag's README describes (None: a handheld or flying device, moved through every pose)
+MOUNTS = {"imu_tools_phidgets_imu_upside_down.bag": "+x forward, -z up",
+          "robot_localization_test1_husky.bag": "+x forward, +y up",
+          "robot_localization_test1_xsens_2014.bag": "+x forward, +z up",
+          "robot_localization_test3_ardrone_2014.bag": "+x forward, +z up",
+          "imu_tools_ardrone_imu.bag": "+x forward, +z up",
+          "imu_tools_sparkfun_razor.bag": None}
+
+
+@pytest.mark.skipif(not OUTSIDE.exists(), reason="shared/outside_data not present")
+@pytest.mark.parametrize("name", sorted(MOUNTS))
+def test_every_real_device_bag_is_analysed_in_its_own_mount(name):
+    r = analyse_bag(OUTSIDE / name)
+    assert r["main_source"] == "imu" and r["sources"]["imu"]["samples"] > 1000
+    if MOUNTS[name]:
+        assert r["imu_axes"] == MOUNTS[name]
+    if name.startswith("imu_tools_phidgets"):        # upside down: no longer a tilt near 180 deg that wraps
+        assert r["sources"]["imu"]["tilt_range_deg"] < 45.0
+    if name == "robot_localization_test1_xsens_2014.bag":
+        assert r["imu_topic"] == "/xsens/imu_data"    # not the all-zero /my_odometry2imu/imu_data
+
+
 class ReplayWatcher(Node):
     def __init__(self):
         super().__init__("replay_watcher")

@@ -128,3 +128,45 @@ def test_inverse_problem_region_reproduces_the_measured_frequency():
         inverse_region(terms, -1.0, 0.0, k3)
     with pytest.raises(ResonanceError):
         margins(terms, math.nan, 1.0)
+
+
+@pytest.mark.parametrize("mean, forward, up", [
+    ((0.1, 0.0, 9.8), "+x", "+z"), ((0.2, 0.1, -9.9), "+x", "-z"), ((0.0, 9.7, 0.4), "+x", "+y"),
+    ((0.3, -9.8, 0.0), "+x", "-y"), ((9.8, 0.0, 0.5), "+y", "+x"), ((-9.8, 0.2, 0.0), "+y", "-x")])
+def test_gravity_axes_put_up_where_gravity_points(mean, forward, up):
+    from dicycle_analysis.pipeline import gravity_axes
+    rng = np.random.default_rng(2)
+    axes = gravity_axes(np.asarray(mean) + 0.05 * rng.standard_normal((50, 3)))
+    assert (axes.forward, axes.up) == (forward, up)
+
+
+def _imu(t, acc, gyro):
+    from types import SimpleNamespace as NS
+    sec = int(t)
+    return NS(header=NS(stamp=NS(sec=sec, nanosec=int(round((t - sec) * 1e9)))),
+              linear_acceleration=NS(x=acc[0], y=acc[1], z=acc[2]), angular_velocity=NS(x=gyro[0], y=gyro[1], z=gyro[2]))
+
+
+def test_imu_tilt_learns_the_mount_and_an_upside_down_sensor_reads_the_upright_tilt():
+    from dicycle_analysis.pipeline import ImuTilt
+    g, n = 9.81, 120
+    tilt = [0.1 * math.sin(2 * math.pi * 1.2 * k / 100) for k in range(n)]
+    rate = [0.1 * 2 * math.pi * 1.2 * math.cos(2 * math.pi * 1.2 * k / 100) for k in range(n)]
+    upright, flipped = ImuTilt(learn=50), ImuTilt(learn=50)
+    got_up, got_flip = [], []
+    for k in range(n):
+        f = (-g * math.sin(tilt[k]), 0.0, g * math.cos(tilt[k]))
+        got_up += upright.add(_imu(k / 100, f, (0.0, rate[k], 0.0)))
+        # the same motion seen by a sensor rotated 180 deg about x: y and z negated
+        got_flip += flipped.add(_imu(k / 100, (f[0], -f[1], -f[2]), (0.0, -rate[k], 0.0)))
+        if k < 49:
+            assert got_up == [] and got_flip == []           # held back until the mount is known
+    assert (flipped.axes.forward, flipped.axes.up) == ("+x", "-z") and upright.axes.up == "+z"
+    assert len(got_up) == len(got_flip) == n and upright.flush() == []
+    assert_allclose([s[1] for s in got_flip], tilt, atol=1e-12)
+    assert_allclose([s[2] for s in got_flip], rate, atol=1e-12)
+    assert_allclose([s[1] for s in got_up], tilt, atol=1e-12)
+    short = ImuTilt(learn=50)
+    assert short.add(_imu(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))) == []    # all-zero: not a sample
+    short.add(_imu(0.01, (0.0, 0.0, -g), (0.0, 0.0, 0.0)))
+    assert len(short.flush()) == 1 and short.axes.up == "-z"                 # fewer than learn: flushed

@@ -11,6 +11,7 @@
   <exec_depend>dicycle_msgs</exec_depend>
   <exec_depend>dicycle_plant</exec_depend>
   <exec_depend>dicycle_controller</exec_depend>
+  <exec_depend>dicycle_estimator</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Imu
 
-from .pipeline import SIGNALS, SwingAnalyzer, margins_for, rate_at_zero_crossings, tilt_sample
+from .pipeline import SIGNALS, ImuTilt, SwingAnalyzer, margins_for, rate_at_zero_crossings, tilt_sample
 from .spectrum import SpectrumError
 
 PARAMETERS = {
@@ -70,13 +70,23 @@ class AnalysisNode(Node):
         self.margin_pub = self.create_publisher(ResonanceMargin, "resonance_margin", reliable)
         self.create_timer(1.0 / v["publish_rate"], self._publish)
         self.dropped = 0
+        self.imu = ImuTilt() if v["source"] == "imu" else None
+        self.imu_axes_logged = False
 
     def _on_message(self, msg):
-        sample = tilt_sample(self.msgtype, msg, self.v["body"])
-        if sample is None or not math.isfinite(sample[1]):
-            self.dropped += 1
-            return
-        self.analyzer.add(*sample)
+        if self.imu is not None:                 # the mount from the first samples (ImuTilt)
+            samples = self.imu.add(msg)
+            if self.imu.axes is not None and not self.imu_axes_logged:
+                self.imu_axes_logged = True
+                self.get_logger().info(f"imu mount from gravity: {self.imu.axes.forward} forward, "
+                                       f"{self.imu.axes.up} up")
+        else:
+            samples = [tilt_sample(self.msgtype, msg, self.v["body"])]
+        for sample in samples:
+            if sample is None or not math.isfinite(sample[1]):
+                self.dropped += 1
+                continue
+            self.analyzer.add(*sample)
 
     def _publish(self):
         if len(self.analyzer.samples) < 16:

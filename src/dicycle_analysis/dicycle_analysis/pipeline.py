@@ -5,7 +5,10 @@ Messages are read by field name, so rclpy messages (live) and rosbags messages (
 
 * dicycle_msgs/TiltEstimate: theta, theta_rate (the estimator)
 * dicycle_msgs/PlantState: pitch, pitch_rate (frame ground truth) or rider_pitch (rider)
-* sensor_msgs/Imu: accelerometer tilt atan2(-a_x, a_z) and the gyro's y rate (a real device)
+* sensor_msgs/Imu: accelerometer tilt atan2(-f_x, f_z) and the gyro's y rate in body axes
+  (a real device). ImuTilt takes the mount from the first samples: the up axis is where
+  gravity points (an upside-down sensor reads -9.8 m/s^2 on z, which a fixed +z would turn
+  into a tilt near 180 deg that wraps).
 """
 from __future__ import annotations
 
@@ -14,6 +17,7 @@ from collections import deque
 
 import numpy as np
 
+from dicycle_estimator.tracker import AxisMap
 from dicycle_plant.model import FullModelParams, SimplifiedModelParams
 from dicycle_plant.params import VehicleParams, rider_preset
 
@@ -44,6 +48,48 @@ def tilt_sample(msgtype: str, msg, body: str = "frame"):
             return None
         return stamp_s(msg), math.atan2(-a.x, a.z), w.y
     raise ValueError(f"cannot take a tilt from {msgtype}")
+
+
+def gravity_axes(accels) -> AxisMap:
+    """The mount of an IMU from samples [m/s^2] at a rest-like start: up = the axis and sign
+    of the mean specific force; forward = +x, or +y when x is the up axis."""
+    mean = np.mean(np.asarray(accels, dtype=float).reshape(-1, 3), axis=0)
+    i = int(np.argmax(np.abs(mean)))
+    return AxisMap("+y" if i == 0 else "+x", ("+" if mean[i] >= 0.0 else "-") + "xyz"[i])
+
+
+class ImuTilt:
+    """(stamp [s], tilt [rad], pitch rate [rad/s]) of sensor_msgs/Imu messages in body axes.
+
+    With ``axes`` None the mount is taken from the first ``learn`` usable samples
+    (gravity_axes); until then samples are held back, and ``flush()`` releases them."""
+
+    def __init__(self, axes: AxisMap | None = None, learn: int = 50):
+        self.axes = axes
+        self.learn = learn
+        self._rot = None if axes is None else axes.matrix()
+        self._held = []
+
+    def add(self, msg) -> list:
+        a, w = msg.linear_acceleration, msg.angular_velocity
+        acc, gyro = (a.x, a.y, a.z), (w.x, w.y, w.z)
+        if not all(math.isfinite(v) for v in acc) or not any(acc):
+            return []
+        if self._rot is None:
+            self._held.append((stamp_s(msg), acc, gyro))
+            return self.flush() if len(self._held) >= self.learn else []
+        return [self._sample(stamp_s(msg), acc, gyro)]
+
+    def flush(self) -> list:
+        if self._rot is None and self._held:
+            self.axes = gravity_axes([acc for _, acc, _ in self._held])
+            self._rot = self.axes.matrix()
+        held, self._held = self._held, []
+        return [self._sample(*h) for h in held]
+
+    def _sample(self, t, acc, gyro):
+        f = self._rot @ np.asarray(acc)
+        return t, math.atan2(-f[0], f[2]), float(self._rot[1] @ np.asarray(gyro))
 
 
 class SwingAnalyzer:

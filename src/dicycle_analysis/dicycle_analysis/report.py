@@ -16,7 +16,8 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 
 from .bags import BagError, custom_data, dicycle_typestore
-from .pipeline import SwingAnalyzer, margins_for, pendulum_terms, controller_gains, rate_at_zero_crossings, tilt_sample
+from .pipeline import (ImuTilt, SwingAnalyzer, controller_gains, margins_for, pendulum_terms,
+                       rate_at_zero_crossings, tilt_sample)
 from dicycle_plant.params import GRAVITY
 
 from .resonance import inverse_region, margins, response_gain
@@ -37,27 +38,42 @@ def _collect(path, typestore):
     except Exception as err:
         raise BagError(f"cannot open bag {path}: {err}") from err
     try:
-        imu_topics = sorted(c.topic for c in reader.connections if c.msgtype == "sensor_msgs/msg/Imu"
-                            and not c.topic.startswith("/rider") and c.topic != "/imu/data")
-        imu_topic = "/imu/data_raw" if "/imu/data_raw" in imu_topics else (imu_topics[0] if imu_topics else None)
-        wanted = {"/tilt", "/state"} | ({imu_topic} if imu_topic else set())
-        conns = [c for c in reader.connections if c.topic in wanted]
+        # the frame's raw samples; a bag of ours also holds the estimator's /imu/data, another
+        # device's bag may hold only /imu/data
+        counts = {}
+        for c in reader.connections:
+            if c.msgtype == "sensor_msgs/msg/Imu" and not c.topic.startswith("/rider"):
+                counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
+        preferred = [t for t in ("/imu/data_raw", "/imu/data") if t in counts]
+        imu_topic = preferred[0] if preferred else max(sorted(counts), key=counts.get, default=None)
+        wanted = {"/tilt": "dicycle_msgs/msg/TiltEstimate", "/state": "dicycle_msgs/msg/PlantState"}
+        if imu_topic:
+            wanted[imu_topic] = "sensor_msgs/msg/Imu"
+        # by name and type: another bag's /state may be something else entirely
+        conns = [c for c in reader.connections if wanted.get(c.topic) == c.msgtype]
+        imu = ImuTilt()
         try:
-            for conn, _, raw in reader.messages(connections=conns):
+            for conn, _, raw in (reader.messages(connections=conns) if conns else ()):   # [] = all
                 msg = reader.deserialize(raw, conn.msgtype)
                 if conn.topic == "/state":
                     for name in ("ground_truth", "rider"):
                         s = tilt_sample(conn.msgtype, msg, "rider" if name == "rider" else "frame")
                         analyzers[name].add(*s)
-                else:
+                elif conn.topic == "/tilt":
                     s = tilt_sample(conn.msgtype, msg)
-                    if s is not None and math.isfinite(s[1]):
-                        analyzers["estimate" if conn.topic == "/tilt" else "imu"].add(*s)
+                    if math.isfinite(s[1]):
+                        analyzers["estimate"].add(*s)
+                else:
+                    for s in imu.add(msg):
+                        analyzers["imu"].add(*s)
+            for s in imu.flush():
+                analyzers["imu"].add(*s)
         except Exception as err:
             raise BagError(f"bag {path} is corrupt or truncated: {err}") from err
     finally:
         reader.close()
-    return analyzers, imu_topic
+    axes = f"{imu.axes.forward} forward, {imu.axes.up} up" if imu.axes else None
+    return analyzers, imu_topic, axes
 
 
 def analyse_bag(path, typestore=None) -> dict:
@@ -68,10 +84,11 @@ def analyse_bag(path, typestore=None) -> dict:
         raise BagError(f"bag {path} does not exist")
     typestore = typestore or dicycle_typestore()
     custom = custom_data(path) if path.is_dir() else {}
-    analyzers, imu_topic = _collect(path, typestore)
+    analyzers, imu_topic, imu_axes = _collect(path, typestore)
     params = custom.get("parameters", {}) if isinstance(custom.get("parameters"), dict) else {}
     out = {"bag": str(path), "scenario": custom.get("scenario"), "subject": custom.get("subject"),
-           "repeat": custom.get("repeat"), "seed": custom.get("seed"), "imu_topic": imu_topic, "sources": {}}
+           "repeat": custom.get("repeat"), "seed": custom.get("seed"), "imu_topic": imu_topic,
+           "imu_axes": imu_axes, "sources": {}}
     for name, analyzer in analyzers.items():
         if len(analyzer.samples) < 16:
             continue
