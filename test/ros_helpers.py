@@ -49,3 +49,15 @@ def spin_until(node, condition, timeout: float, executor=None) -> bool:
         else:
             rclpy.spin_once(node, timeout_sec=0.02)
     return condition()
+
+
+def drain(node, received, quiet: float = 0.1, timeout: float = 5.0) -> None:
+    """Spin `node` until `received()` (a count of what its callbacks stored) has not grown for
+    `quiet` seconds, or `timeout` seconds [wall] have passed: what the graph still had queued
+    for it is delivered once its publishers are gone."""
+    deadline = time.monotonic() + timeout
+    count, since = received(), time.monotonic()
+    while time.monotonic() < deadline and time.monotonic() - since < quiet:
+        rclpy.spin_once(node, timeout_sec=0.02)
+        if received() != count:
+            count, since = received(), time.monotonic()

@@ -202,7 +202,7 @@ def test_an_external_rider_profile_drives_the_plant_deterministically(tmp_path):
 
 
 KILLED_WRITER = r"""
-import sys, time
+import sys
 from dicycle_analysis.bags import BagWriter, dicycle_typestore
 from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
 from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
@@ -218,7 +218,7 @@ for k in range(8):
             controller_state=2)
     bag.write("/wheel_torque", bytes(store.serialize_cdr(m, m.__msgtype__)))
 print("written", flush=True)
-time.sleep(60)
+sys.stdin.read()                  # blocks until the test kills this process
 """
 
 
@@ -228,7 +228,7 @@ def test_a_writer_killed_with_sigkill_leaves_what_it_flushed(tmp_path, storage, 
     from dicycle_analysis.bags import salvage
     path = tmp_path / "bag"
     proc = subprocess.Popen([sys.executable, "-c", KILLED_WRITER, str(path), storage, "1" if flush else "0"],
-                            stdout=subprocess.PIPE, text=True)
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == "written"
     finally:
@@ -257,7 +257,8 @@ def test_the_recorder_killed_with_sigkill_loses_nothing_older_than_its_flush_per
                 msg.header.stamp.sec = k
                 pub.publish(msg)
             assert pub.wait_for_all_acked(rclpy.duration.Duration(seconds=10.0))
-            spin_until(node, lambda: False, timeout=0.6)   # three flush periods after the last ack
+            # until a flush has put all 100 in the file (bounded), then the SIGKILL
+            assert spin_until(node, lambda: len(salvage(bag)[0]) == 100, timeout=10.0)
             proc.kill()
             proc.wait(timeout=10)
     finally:

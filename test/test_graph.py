@@ -15,7 +15,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from conftest import ROOT
-from ros_helpers import node_process, spin_until
+from ros_helpers import drain, node_process, spin_until
 
 GRAPH = os.path.join(ROOT, "scripts", "graph.py")
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -105,7 +105,7 @@ def test_pushback_engages_above_the_speed_limit(tmp_path):
         assert spin_until(node, lambda: proc.poll() is not None, timeout=120.0)
         code, out = finish(proc, 10)
         assert code == 0, out
-        spin_until(node, lambda: False, timeout=0.3)    # drain what is still queued
+        drain(node, lambda: len(node.status) + len(node.torques) + len(node.states))
     finally:
         node.destroy_node()
     r = rows(tmp_path)
@@ -155,7 +155,7 @@ def test_power_up_is_refused_outside_the_start_limit(tmp_path):
         proc = graph(tmp_path, "--duration", "1", "-p", "plant.initial_pitch:=0.3")
         assert spin_until(node, lambda: proc.poll() is not None, timeout=120.0)
         code, out = finish(proc, 10)
-        spin_until(node, lambda: False, timeout=0.3)
+        drain(node, lambda: len(node.status) + len(node.torques) + len(node.states))
     finally:
         node.destroy_node()
     assert code == 0, out
