@@ -13,9 +13,8 @@ import os
 from pathlib import Path
 
 import numpy as np
-from rosbags.highlevel import AnyReader
 
-from .bags import BagError, custom_data, dicycle_typestore
+from .bags import BagError, custom_data, dicycle_typestore, open_reader
 from .pipeline import (ImuTilt, SwingAnalyzer, controller_gains, margins_for, pendulum_terms,
                        rate_at_zero_crossings, tilt_sample)
 from dicycle_plant.params import GRAVITY
@@ -32,11 +31,7 @@ K3_GRID = np.linspace(1.0, 200.0, 200)
 def _collect(path, typestore):
     """{source: SwingAnalyzer} from one pass over the needed topics of a bag."""
     analyzers = {name: SwingAnalyzer(window=math.inf) for name, _, _ in SOURCES}
-    try:
-        reader = AnyReader([Path(path)], default_typestore=typestore)
-        reader.open()
-    except Exception as err:
-        raise BagError(f"cannot open bag {path}: {err}") from err
+    reader = open_reader(path, typestore)
     try:
         # the frame's raw samples; a bag of ours also holds the estimator's /imu/data, another
         # device's bag may hold only /imu/data
@@ -263,14 +258,13 @@ def response_sweeps(plant=None, controller=None):
     base = pendulum_terms(plant)
     k1p, k3p = controller_gains(controller)
     out = {}
+    own = base.inertia_p - base.m_p * base.l ** 2
+    f = np.linspace(0.05, 5.0, 2000)
     for name, scales in (("com_height", np.linspace(0.6, 1.4, 41)), ("inertia", np.linspace(0.6, 1.4, 41))):
         peaks, freqs = [], []
-        own = base.inertia_p - base.m_p * base.l ** 2
         for s in scales:
             t = (scaled_terms(base, com_height=base.l * s) if name == "com_height"
                  else scaled_terms(base, own_inertia=own * s))
-            m = margins(t, k1p, k3p)
-            f = np.linspace(0.05, 5.0, 2000)
             g = response_gain(t, k1p, k3p, f)
             peaks.append(float(g.max()))
             freqs.append(float(f[np.argmax(g)]))
