@@ -18,8 +18,10 @@ from collections import deque
 import numpy as np
 
 from dicycle_estimator.tracker import AxisMap
+from dicycle_plant.config import PARAMETERS as PLANT_PARAMETERS
+from dicycle_plant.config import PlantConfig
 from dicycle_plant.model import FullModelParams, SimplifiedModelParams
-from dicycle_plant.params import VehicleParams, rider_preset
+from dicycle_plant.defaults import package_defaults
 
 from .resonance import PendulumTerms, margins
 from .spectrum import derivative, swing_frequency
@@ -128,19 +130,21 @@ class SwingAnalyzer:
 
 
 def pendulum_terms(plant_params: dict | None = None) -> PendulumTerms:
-    """The paper's lumped terms for a plant parameter set (a bag's recorded plant parameters)."""
-    p = dict(plant_params or {})
-    vehicle_fields = {f: p[f] for f in ("wheel_radius", "wheel_mass", "wheel_inertia", "frame_mass",
-                                        "frame_com_height", "frame_inertia", "seat_height") if f in p}
-    rider = rider_preset(p.get("rider", "A"))
-    full = FullModelParams(VehicleParams(**vehicle_fields), rider)
-    return PendulumTerms.from_pendulum(SimplifiedModelParams.from_full(full).pendulum)
+    """The paper's lumped terms for a plant parameter set (a bag's recorded plant parameters),
+    built as the plant builds its model: the plant package's defaults, then these values."""
+    values = package_defaults("dicycle_plant", "plant.yaml")
+    values.update({k: v for k, v in (plant_params or {}).items() if k in PLANT_PARAMETERS})
+    params = PlantConfig.from_values(values).model_params()
+    if isinstance(params, FullModelParams):
+        params = SimplifiedModelParams.from_full(params)
+    return PendulumTerms.from_pendulum(params.pendulum)
 
 
 def controller_gains(controller_params: dict | None = None):
-    """(k1', k3') [N·m/rad, N·m·s/rad] for a controller parameter set (package defaults filled in)."""
-    p = {"k1": 340.0, "k3": 40.0, "torque_constant": 2.0}
-    p.update({k: v for k, v in (controller_params or {}).items() if k in p})
+    """(k1', k3') [N·m/rad, N·m·s/rad] for a controller parameter set (the controller package's
+    defaults filled in)."""
+    p = package_defaults("dicycle_controller", "controller.yaml")
+    p.update(controller_params or {})
     return p["torque_constant"] * p["k1"], p["torque_constant"] * p["k3"]
 
 

@@ -5,23 +5,13 @@ Defaults come only from the package's YAML file (``share/<pkg>/config/<file>``, 
 """
 from __future__ import annotations
 
-import os
-
-import yaml
-from ament_index_python.packages import get_package_share_directory
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 
+from .defaults import package_defaults  # noqa: F401  (the nodes import it from here)
 from .params import ParameterError
-
-
-def package_defaults(package: str, filename: str) -> dict:
-    path = os.path.join(get_package_share_directory(package), "config", filename)
-    with open(path, encoding="utf-8") as fh:
-        doc = yaml.safe_load(fh)
-    return next(iter(doc.values()))["ros__parameters"]
 
 
 def declare_from_table(node, table: dict, defaults: dict) -> dict:
