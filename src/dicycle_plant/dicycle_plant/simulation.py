@@ -60,6 +60,7 @@ class Simulator:
             raise ParameterError(f"initial state must have {2 * self.n + 1} entries, got {self.x.shape}")
         self.steps = 0
         self.inputs = np.zeros(3)
+        self._outputs = None                   # of the current state; advance() clears it
         self.kernel = None
         if compiled:
             from .fast import kernel_for     # numba loads only where a plant is simulated
@@ -84,6 +85,7 @@ class Simulator:
         if u.shape != (3,) or not np.all(np.isfinite(u)):
             raise ValueError(f"inputs must be 3 finite torques [N·m], got {inputs!r}")
         self.inputs = u
+        self._outputs = None
         x, f, p, dt = self.x, self._f, self.params, self.dt
         if self.kernel is not None:
             x = self.kernel.advance(x, u, dt, n_steps)
@@ -108,7 +110,15 @@ class Simulator:
         return self._acc(self.x, self.inputs, self.params)
 
     def outputs(self) -> dict:
-        """Ground truth at the current state, named as the PlantState fields (SI units)."""
+        """Ground truth at the current state, named as the PlantState fields (SI units).
+
+        Computed once per state: the plant node publishes it and the built-in rider reads the
+        same state at the next period's start."""
+        if self._outputs is None:
+            self._outputs = self._compute_outputs()
+        return dict(self._outputs)
+
+    def _compute_outputs(self) -> dict:
         x, n = self.x, self.n
         acc, w = self.accelerations()
         du, ddu = x[n], acc[0]
