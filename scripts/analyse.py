@@ -23,16 +23,21 @@ def main(argv=None) -> int:
     parser.add_argument("path")
     parser.add_argument("--out")
     parser.add_argument("--no-figures", action="store_true")
+    parser.add_argument("--include-failed", action="store_true",
+                        help="average runs that did not end balanced too (they are flagged either way)")
     args = parser.parse_args(argv)
     out = args.out or os.path.join(os.path.abspath(args.path).rstrip("/") + "-report")
     start = time.monotonic()
     try:
-        report = analyse_protocol(args.path, out, figures=not args.no_figures)
+        report = analyse_protocol(args.path, out, figures=not args.no_figures, include_failed=args.include_failed)
     except BagError as err:
         print(f"analyse: {err}", file=sys.stderr)
         return 2
     print(f"analysed {len(report['runs'])} bag(s) in {time.monotonic() - start:.2f} s "
           f"({len(report['errors'])} not readable); report in {out}")
+    if report["not_balanced"]:
+        print(f"  {len(report['not_balanced'])} run(s) did not end balanced: "
+              f"{'included in' if args.include_failed else 'left out of'} the averages (report.md lists them)")
     for cond, row in report["swing_frequency_table_hz"].items():
         print(f"  {cond:<14} " + "  ".join(f"{s} {f:.3f}" for s, f in row.items()) + " Hz")
     return 0

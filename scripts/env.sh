@@ -1,6 +1,6 @@
 # Source this file (bash) to get the dicycle ROS 2 environment in the current shell:
 #   source scripts/env.sh            # after scripts/setup.sh has run once
-# DDS stays on this machine; a domain id per run keeps parallel runs apart.
+# A domain id per shell keeps parallel runs apart.
 _dicycle_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 export DICYCLE_ROOT="$_dicycle_root"
 export VIRTUAL_ENV="$_dicycle_root/.venv"
@@ -13,8 +13,10 @@ case $- in *u*) _dicycle_nounset=1; set +u ;; *) _dicycle_nounset=0 ;; esac
 source "$_dicycle_root/install/setup.bash"
 [ "$_dicycle_nounset" = 1 ] && set -u
 unset _dicycle_nounset
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# DDS stays on this machine whatever the caller's environment says (scripts/network.py,
+# docs/network.md); DICYCLE_NETWORK=open (with DICYCLE_PEERS=host,host) opens it on purpose.
+eval "$("$VIRTUAL_ENV/bin/python" "$_dicycle_root/scripts/network.py" "${DICYCLE_NETWORK:-local}" \
+        ${DICYCLE_PEERS:+--peers "$DICYCLE_PEERS"})"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( ( $$ % 100 ) + 1 ))}"
-export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 export PYTHONUNBUFFERED=1
 unset _dicycle_root

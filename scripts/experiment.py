@@ -28,7 +28,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENARIOS = os.path.join(ROOT, "config", "scenarios")
 CONDITIONS = ("forward_flat", "backward_flat", "forward_bump", "backward_bump", "rapid_stop")
 SUBJECTS = tuple("ABCDEFG")
-FALL_TILT = 0.6     # |pitch| beyond this counts as a fall [rad] (the controller's fall limit)
 
 
 def load_yaml(path):
@@ -70,18 +69,26 @@ def overrides(subject: str, condition: str, repeat: int):
 
 
 def outcome(run_dir: str, code: int) -> dict:
+    """The run's verdict (summary.json, docs/verdicts.md) and the figures of its state.csv;
+    `completed` is true only for a run that ended balanced."""
+    try:
+        with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+            summary = json.load(fh)
+    except (OSError, ValueError):
+        summary = {"verdict": "node died" if code else "unknown", "verdict_line": f"no summary (exit code {code})"}
+    out = {"completed": code == 0 and summary.get("verdict") == "balanced", "exit_code": code,
+           "verdict": summary.get("verdict"), "verdict_line": summary.get("verdict_line"),
+           "fell": summary.get("verdict") == "fell"}
     path = os.path.join(run_dir, "state.csv")
-    if not os.path.exists(path):
-        return {"completed": False, "exit_code": code}
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
-    if not rows:
-        return {"completed": False, "exit_code": code}
-    peak = max(abs(r["pitch"]) for r in rows)
-    return {"completed": code == 0, "exit_code": code, "fell": peak > FALL_TILT,
-            "peak_abs_pitch_deg": math.degrees(peak), "peak_speed_m_s": max(abs(r["x_dot"]) for r in rows),
-            "final_speed_m_s": rows[-1]["x_dot"], "distance_m": rows[-1]["x"] - rows[0]["x"],
-            "samples": len(rows)}
+    rows = []
+    if os.path.exists(path):
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    if rows:
+        out.update({"peak_abs_pitch_deg": math.degrees(max(abs(r["pitch"]) for r in rows)),
+                    "peak_speed_m_s": max(abs(r["x_dot"]) for r in rows), "final_speed_m_s": rows[-1]["x_dot"],
+                    "distance_m": rows[-1]["x"] - rows[0]["x"], "samples": len(rows)})
+    return out
 
 
 def run(subject, condition, repeat, out, duration=None, storage="mcap", single_process=False, env=None) -> dict:
@@ -127,7 +134,7 @@ def main(argv=None) -> int:
     entry = run(args.subject, args.condition, args.repeat, args.out, args.duration, args.storage,
                 args.single_process)
     print(json.dumps(entry))
-    return 0 if entry["outcome"]["completed"] else 1
+    return entry["outcome"]["exit_code"] if not entry["outcome"]["completed"] and entry["outcome"]["exit_code"] else (0 if entry["outcome"]["completed"] else 1)
 
 
 if __name__ == "__main__":

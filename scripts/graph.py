@@ -2,23 +2,36 @@
 
     python scripts/graph.py [--params config/graph.yaml] [--mode lockstep|realtime]
                             [--duration S] [--seed N] [--single-process] [--run-dir DIR]
-                            [--without NODE] [-p NODE.NAME:=VALUE ...]
+                            [--without NODE] [--with NODE] [--record BAG]
+                            [--network local|open] [--peers HOST,HOST] [--token N]
+                            [-p NODE.NAME:=VALUE ...]
 
 Every node gets the same YAML parameter file (one section per node name; the effective file,
-with the command-line overrides applied, is written to the run folder). Each node is its own
-process logging to <run>/<node>.log; --single-process puts the same node classes on one
-executor in this process instead (<run>/graph.log), for debugging and fast batch runs.
-The graph runs until the plant's duration has been simulated. Ctrl-C or SIGTERM stops every
-child (SIGINT, then SIGKILL after 5 s), leaves no orphan and says where the logs are. A node
-other than the plant that dies is reported and the others keep running.
+with the command-line overrides applied, is written to the run folder). An unknown section or
+parameter name, or a value of the wrong type, is refused before anything starts. Each node is
+its own process logging to <run>/<node>.log; --single-process puts the same node classes on
+one executor in this process instead (<run>/graph.log).
 
-Exit code: the plant's (0 when the run completed), 130 when stopped by a signal.
+The run is one system: t = 0 is published once every node of the run is connected (the
+plant's start gate, the recorder's wait topics) and the loop answered the first state; a
+required node that exits or fails to start ends the run (its reason is printed); a node
+process dies with the launcher (PR_SET_PDEATHSIG), so a killed launcher leaves no orphan.
+Only the controller commands the wheels: the launcher draws a per-run token for the plant and
+the controller (--token sets it, for a graph split over hosts). DDS stays on this machine
+unless --network open (scripts/network.py, docs/network.md).
+
+Every run ends with one verdict line and <run>/summary.json (docs/verdicts.md). Exit codes:
+0 balanced, 3 fell, 4 safe-stopped, 5 stalled, 6 a node died, 2 bad parameters (the
+launcher's check or a node's), 1 internal error, 130 stopped by a signal.
 """
 from __future__ import annotations
 
 import argparse
+import ctypes
+import difflib
 import json
 import os
+import secrets
 import signal
 import subprocess
 import sys
@@ -28,6 +41,13 @@ from dataclasses import dataclass, field
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "scripts"))
+from network import MODES, network_env  # noqa: E402
+
+EXIT_CODES = {"balanced": 0, "fell": 3, "safe-stopped": 4, "stalled": 5, "node died": 6,
+              "bad parameters": 2, "internal error": 1, "stopped by signal": 130}
+STOP_GRACE = 5.0        # s: SIGINT, then SIGKILL, at a normal end
+FAULT_GRACE = 1.0       # s: the same after a fault (the run must end within 2 s of it)
 
 
 @dataclass(frozen=True)
@@ -36,82 +56,194 @@ class NodeSpec:
     package: str
     executable: str
     node_class: str            # module:Class for --single-process
+    defaults: tuple = ()       # the package's config files that hold this node's parameters
     remaps: tuple = ()
     reads_state: bool = False  # the plant waits for these before publishing t = 0
+    publishes: tuple = ()      # topics (as recorded) the recorder waits for before t = 0
+    subscribes: tuple = ()     # topics (as recorded) this node reads: the writers' wait_readers count it
+    outputs: tuple = ()        # publisher names as the node creates them, gated by wait_readers
 
 
+IMU = ("dicycle_estimator", "imu", "dicycle_estimator.imu_node:ImuNode", ("sensors.yaml", "imu.yaml"))
 NODES = (
-    NodeSpec("plant", "dicycle_plant", "plant", "dicycle_plant.plant_node:PlantNode"),
-    NodeSpec("frame_imu", "dicycle_estimator", "imu", "dicycle_estimator.imu_node:ImuNode", reads_state=True),
-    NodeSpec("rider_imu", "dicycle_estimator", "imu", "dicycle_estimator.imu_node:ImuNode",
+    NodeSpec("plant", "dicycle_plant", "plant", "dicycle_plant.plant_node:PlantNode", ("plant.yaml",),
+             publishes=("/clock", "/diagnostics"), subscribes=("/wheel_torque", "/rider_torque"),
+             outputs=("/clock", "diagnostics")),
+    NodeSpec("frame_imu", *IMU, reads_state=True, publishes=("/imu/data_raw", "/wheel_encoder"),
+             outputs=("imu/data_raw", "wheel_encoder")),
+    NodeSpec("rider_imu", *IMU,
              remaps=(("imu/data_raw", "rider/imu/data_raw"), ("wheel_encoder", "rider/wheel_encoder")),
-             reads_state=True),
-    NodeSpec("estimator", "dicycle_estimator", "estimator", "dicycle_estimator.estimator_node:EstimatorNode"),
-    NodeSpec("controller", "dicycle_controller", "controller", "dicycle_controller.controller_node:ControllerNode"),
+             reads_state=True, publishes=("/rider/imu/data_raw",), outputs=("imu/data_raw", "wheel_encoder")),
+    NodeSpec("estimator", "dicycle_estimator", "estimator", "dicycle_estimator.estimator_node:EstimatorNode",
+             ("sensors.yaml", "estimator.yaml"), publishes=("/tilt", "/imu/data"),
+             subscribes=("/imu/data_raw", "/wheel_encoder"), outputs=("tilt", "imu/data")),
+    NodeSpec("controller", "dicycle_controller", "controller", "dicycle_controller.controller_node:ControllerNode",
+             ("controller.yaml",), publishes=("/wheel_torque", "/controller_status"),
+             subscribes=("/tilt", "/wheel_encoder"), outputs=("wheel_torque", "controller_status")),
 )
 OPTIONAL = (     # added with --with NAME (the recorder also with --record BAG)
     NodeSpec("recorder", "dicycle_analysis", "recorder", "dicycle_analysis.recorder_node:RecorderNode",
-             reads_state=True),
+             ("recorder.yaml",), reads_state=True),
     NodeSpec("rider_profile", "dicycle_controller", "rider_profile",
-             "dicycle_controller.rider_profile_node:RiderProfileNode"),
-    NodeSpec("analysis", "dicycle_analysis", "analysis", "dicycle_analysis.analysis_node:AnalysisNode"),
+             "dicycle_controller.rider_profile_node:RiderProfileNode", ("rider_profile.yaml",),
+             publishes=("/rider_torque",)),
+    NodeSpec("analysis", "dicycle_analysis", "analysis", "dicycle_analysis.analysis_node:AnalysisNode",
+             ("analysis.yaml",), publishes=("/swing_frequency", "/resonance_margin")),
 )
+SPECS = {spec.name: spec for spec in NODES + OPTIONAL}
 
 
 def parse_override(text: str):
-    """'node.name:=value' -> (node, name, value) with the value parsed as YAML."""
+    """'node.name:=value' -> (node, name, value) with the value parsed as YAML (the raw text is
+    kept where the parameter is a string, so rider_schedule:=0:0 stays '0:0')."""
     if ":=" not in text or "." not in text.split(":=", 1)[0]:
         raise ValueError(f"override {text!r} must look like NODE.NAME:=VALUE")
-    key, value = text.split(":=", 1)
+    key, raw = text.split(":=", 1)
     node, name = key.split(".", 1)
-    return node, name, yaml.safe_load(value)
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as err:
+        raise ValueError(f"override {text!r}: the value is not YAML: {err}") from err
+    if node in SPECS and isinstance(node_defaults(SPECS[node]).get(name), str) and not isinstance(value, str):
+        value = raw
+    return node, name, value
 
 
-def float_parameters(package: str) -> set:
-    """Names whose package default (src/<pkg>/config/*.yaml) is a float, so an integer-looking
-    override such as k4:=8 is passed as 8.0 (ROS refuses an int for a double parameter)."""
-    names = set()
-    for fname in sorted(os.listdir(os.path.join(ROOT, "src", package, "config"))):
-        with open(os.path.join(ROOT, "src", package, "config", fname), encoding="utf-8") as fh:
+def node_defaults(spec: NodeSpec) -> dict:
+    """The node's declared parameters with their defaults: its package config files merged
+    (the files the node itself reads; src/<package>/config/)."""
+    merged = {"use_sim_time": False}
+    for fname in spec.defaults:
+        with open(os.path.join(ROOT, "src", spec.package, "config", fname), encoding="utf-8") as fh:
             doc = yaml.safe_load(fh) or {}
-        for section in doc.values():
-            names |= {k for k, v in section.get("ros__parameters", {}).items() if isinstance(v, float)}
-    return names
+        merged.update(next(iter(doc.values()))["ros__parameters"])
+    return merged
 
 
-def coerce_floats(doc: dict, nodes) -> None:
-    for spec in nodes:
-        floats = float_parameters(spec.package)
-        params = doc[spec.name]["ros__parameters"]
+def did_you_mean(name, known) -> str:
+    match = difflib.get_close_matches(name, list(known), n=1)
+    return f" (did you mean {match[0]!r}?)" if match else ""
+
+
+def check_parameters(doc: dict) -> None:
+    """Refuse unknown sections and names (naming the close match) and values of the wrong type;
+    pass integers given for float parameters on as floats (ROS refuses an int for a double)."""
+    for section in doc:
+        if section not in SPECS:
+            raise ValueError(f"unknown node section {section!r}{did_you_mean(section, SPECS)}; "
+                             f"nodes: {', '.join(SPECS)}")
+    for section, body in doc.items():
+        if not isinstance(body, dict) or not isinstance(body.get("ros__parameters", {}), dict):
+            raise ValueError(f"section {section!r} must hold a 'ros__parameters' mapping")
+        extra = set(body) - {"ros__parameters"}
+        if extra:
+            raise ValueError(f"section {section!r}: unknown key(s) {sorted(extra)}; only 'ros__parameters'")
+        known = node_defaults(SPECS[section])
+        params = body.setdefault("ros__parameters", {})
         for name, value in params.items():
-            if name in floats and isinstance(value, int) and not isinstance(value, bool):
-                params[name] = float(value)
+            if name not in known:
+                raise ValueError(f"unknown parameter {section}.{name}{did_you_mean(name, known)}; "
+                                 f"see src/{SPECS[section].package}/config/ for {section}'s parameters")
+            params[name] = typed_value(f"{section}.{name}", value, known[name])
+
+
+def typed_value(label: str, value, default):
+    kind = type(default)
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if kind is float and isinstance(value, str):     # YAML 1.1 reads 1e12 (no dot) as a string
+        try:
+            return float(value)
+        except ValueError:
+            pass
+    if kind is bool and not isinstance(value, bool) or kind is not bool and isinstance(value, bool) \
+            or kind in (int, float, str) and not isinstance(value, kind):
+        raise ValueError(f"{label} must be a {kind.__name__} like its default {default!r}, got {value!r} "
+                         f"({type(value).__name__})")
+    return value
 
 
 def effective_parameters(path: str, args, nodes) -> dict:
     with open(path, encoding="utf-8") as fh:
         doc = yaml.safe_load(fh) or {}
+    if not isinstance(doc, dict):
+        raise ValueError(f"{path} must map node names to sections")
     for spec in nodes:
         doc.setdefault(spec.name, {}).setdefault("ros__parameters", {})
-    plant = doc["plant"]["ros__parameters"]
-    if args.mode:
+    names = {spec.name for spec in nodes}
+    for text in args.p:
+        node, name, value = parse_override(text)
+        if node not in SPECS:
+            raise ValueError(f"override {text!r}: no node {node!r}{did_you_mean(node, SPECS)}")
+        if node not in names:
+            raise ValueError(f"override {text!r}: node {node!r} is not in this run (add it with --with {node})")
+        doc[node]["ros__parameters"][name] = value
+    check_parameters(doc)
+    plant = doc["plant"]["ros__parameters"] if "plant" in names else {}
+    if args.mode and "plant" in names:
         plant["mode"] = args.mode
-    if args.duration is not None:
-        plant["duration"] = args.duration
+    if args.duration is not None and "plant" in names:
+        plant["duration"] = float(args.duration)
     if args.seed is not None:
         for offset, name in enumerate(("frame_imu", "rider_imu")):
             if name in doc:
                 doc[name]["ros__parameters"]["seed"] = args.seed * 2 + offset
-    for text in args.p:
-        node, name, value = parse_override(text)
-        if node not in doc:
-            raise ValueError(f"override {text!r}: no node {node!r} in the graph")
-        doc[node]["ros__parameters"][name] = value
-    plant.setdefault("start_subscribers", sum(spec.reads_state for spec in nodes))
-    coerce_floats(doc, nodes)
-    if plant.get("duration", 0.0) <= 0.0:
-        raise ValueError("plant.duration must be > 0 s for a graph run")
+    token = args.token if args.token is not None else secrets.randbelow(2 ** 63 - 2) + 1
+    for name in ("plant", "controller"):
+        if name in names:
+            doc[name]["ros__parameters"].setdefault("command_token", token)
+    if "plant" in names:
+        plant.setdefault("start_subscribers", sum(spec.reads_state for spec in nodes))
+        if "rider_profile" in names:       # a deterministic external rider in lockstep, declared
+            plant.setdefault("wait_for_rider", True)
+            plant.setdefault("rider_sources", "profile:*,csv:*")
+        duration = plant.get("duration", node_defaults(SPECS["plant"])["duration"])
+        if duration <= 0.0:
+            raise ValueError("plant.duration must be > 0 s for a graph run")
+    if "recorder" in names:
+        doc["recorder"]["ros__parameters"].setdefault("wait_topics", ",".join(
+            topic for spec in nodes for topic in publishes(spec, doc)))
+    for spec in nodes:
+        if spec.outputs:
+            doc[spec.name]["ros__parameters"].setdefault("wait_readers", wait_readers(spec, nodes, doc))
     return doc
+
+
+def readers_of(topic: str, nodes, doc) -> int:
+    """How many nodes of the run read this topic (the recorder: every topic it records)."""
+    count = sum(topic in spec.subscribes for spec in nodes)
+    if any(spec.name == "recorder" for spec in nodes):
+        from dicycle_analysis.bags import DICYCLE_TOPICS
+        wanted = [t.strip() for t in doc["recorder"]["ros__parameters"].get("topics", "").split(",") if t.strip()]
+        count += topic in (wanted or DICYCLE_TOPICS)
+    return count
+
+
+def wait_readers(spec: NodeSpec, nodes, doc) -> str:
+    """The node's 'output:readers' list (dicycle_plant.output_gate): it opens its inputs (the
+    plant: publishes t = 0) only when every reader of its outputs in this run is matched on the
+    writer's side, so nothing it publishes is lost to a reader still matching."""
+    remap = dict(spec.remaps)
+    items = []
+    for output in spec.outputs:
+        name = output.lstrip("/")
+        recorded = "/" + remap.get(name, name)
+        if recorded not in publishes(spec, doc):
+            continue
+        n = readers_of(recorded, nodes, doc)
+        if n:
+            items.append(f"{output}:{n}")
+    return ",".join(items)
+
+
+def publishes(spec: NodeSpec, doc: dict) -> tuple:
+    """The recorded topics this node of the run will publish (an IMU without its encoder
+    publishes no wheel_encoder)."""
+    if spec.executable == "imu":
+        params = {**node_defaults(spec), **doc[spec.name]["ros__parameters"]}
+        if not params["publish_encoder"]:
+            return tuple(t for t in spec.publishes if not t.endswith("wheel_encoder"))
+    return spec.publishes
 
 
 def code_version() -> str:
@@ -136,7 +268,6 @@ class Child:
     spec: NodeSpec
     proc: subprocess.Popen
     log: object
-    reported: bool = False
     code: int | None = None
 
 
@@ -146,7 +277,35 @@ class Stop:
     children: list = field(default_factory=list)
 
 
-def stop_children(children, grace: float = 5.0):
+@dataclass
+class Outcome:
+    kind: str                  # a key of EXIT_CODES
+    line: str                  # the verdict line
+    plant: dict | None = None  # the plant's result_json, when it wrote one
+
+    @property
+    def exit_code(self) -> int:
+        if self.plant is not None and self.kind not in ("node died", "bad parameters", "stopped by signal"):
+            return self.plant["exit_code"]
+        return EXIT_CODES[self.kind]
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_launcher(sig: int):
+    """preexec_fn: the child gets `sig` when the launcher dies, however it dies (even SIGKILL)."""
+    launcher = os.getpid()
+    libc = ctypes.CDLL(None, use_errno=True)
+
+    def setup():
+        libc.prctl(_PR_SET_PDEATHSIG, sig, 0, 0, 0)
+        if os.getppid() != launcher:       # the launcher died before prctl took effect
+            os._exit(1)
+    return setup
+
+
+def stop_children(children, grace: float = STOP_GRACE):
     """SIGINT every node, the recorder last (it drains what the others still sent), SIGKILL
     what is left after `grace` seconds."""
     first = [c for c in children if c.spec.name != "recorder"]
@@ -170,28 +329,70 @@ def _stop(children, grace):
         c.log.close()
 
 
-def run_processes(nodes, params_file, run_dir, stop: Stop) -> int:
+def failure_reason(log_path: str) -> str:
+    """The line of a node's log that says why it stopped: a 'bad parameter' or error line, else
+    the last line (e.g. a traceback's exception)."""
+    try:
+        with open(log_path, encoding="utf-8", errors="replace") as fh:
+            lines = [ln.strip() for ln in fh if ln.strip()]
+    except OSError:
+        return ""
+    for key in ("bad parameter", "Error", "ERROR", "error"):
+        hits = [ln for ln in lines if key in ln]
+        if hits:
+            return hits[-1]
+    return lines[-1] if lines else "(empty log)"
+
+
+def how_it_exited(code: int) -> str:
+    return f"killed by signal {-code}" if code < 0 else f"exit code {code}"
+
+
+def read_result(path: str):
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None
+
+
+def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict) -> Outcome:
     for spec in nodes:
         exe = os.path.join(ROOT, "install", spec.package, "lib", spec.package, spec.executable)
         log = open(os.path.join(run_dir, f"{spec.name}.log"), "w", encoding="utf-8")
+        # the recorder closes its bag on SIGTERM; the others may simply die with the launcher
+        sig = signal.SIGTERM if spec.name == "recorder" else signal.SIGKILL
         proc = subprocess.Popen([exe] + ros_args(spec, params_file), stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+                                start_new_session=True, env=env, preexec_fn=die_with_launcher(sig))
         stop.children.append(Child(spec, proc, log))
     with open(os.path.join(run_dir, "pids.json"), "w", encoding="utf-8") as fh:
         json.dump({c.spec.name: c.proc.pid for c in stop.children}, fh)
-    plant = stop.children[0]
-    while stop.signal is None and plant.proc.poll() is None:
-        for c in stop.children[1:]:
-            if not c.reported and c.proc.poll() is not None:
-                c.reported = True
-                print(f"[graph] {c.spec.name} exited with code {c.proc.returncode}; the others keep running "
-                      f"(log: {c.log.name})", flush=True)
-        time.sleep(0.1)
-    stop_children(stop.children)
-    return 130 if stop.signal is not None else plant.code
+    plant = next((c for c in stop.children if c.spec.name == "plant"), None)
+    dead = None
+    while stop.signal is None and dead is None:
+        if plant is not None and plant.proc.poll() is not None:
+            break
+        dead = next((c for c in stop.children if c is not plant and c.proc.poll() is not None), None)
+        if dead is None:
+            time.sleep(0.02)
+    stop_children(stop.children, STOP_GRACE if dead is None and stop.signal is None else FAULT_GRACE)
+    result = read_result(os.path.join(run_dir, "plant.json"))
+    if stop.signal is not None:
+        return Outcome("stopped by signal", f"stopped by signal {stop.signal}", result)
+    if dead is None and plant is not None and plant.code == 2:
+        dead = plant
+    if dead is not None:
+        reason = failure_reason(dead.log.name) if dead.code > 0 else f"see {dead.log.name}"
+        if dead.code == 2:
+            return Outcome("bad parameters", f"node {dead.spec.name} refused its parameters: {reason}", result)
+        return Outcome("node died", f"node {dead.spec.name} died ({how_it_exited(dead.code)}): {reason}", result)
+    if result is None:
+        return Outcome("node died", f"node plant died ({how_it_exited(plant.code)}) without a verdict: "
+                                    f"{failure_reason(plant.log.name)}")
+    return Outcome(result["verdict"], result["verdict_line"], result)
 
 
-def run_single_process(nodes, params_file, run_dir, stop: Stop) -> int:
+def run_single_process(nodes, params_file, run_dir, stop: Stop) -> Outcome:
     import importlib
 
     import rclpy
@@ -200,7 +401,6 @@ def run_single_process(nodes, params_file, run_dir, stop: Stop) -> int:
     rclpy.init(args=None)
     executor = make_executor()
     instances = []
-    code = 0
     try:
         for spec in nodes:
             module, cls = spec.node_class.split(":")
@@ -214,9 +414,14 @@ def run_single_process(nodes, params_file, run_dir, stop: Stop) -> int:
         drain_end = time.monotonic() + 0.3          # let the last period's messages reach the recorder
         while stop.signal is None and time.monotonic() < drain_end:
             executor.spin_once(timeout_sec=0.05)
-        code = 130 if stop.signal is not None else (1 if plant.failed else 0)
-        if not plant.failed and stop.signal is None:
+        if stop.signal is not None:
+            return Outcome("stopped by signal", f"stopped by signal {stop.signal}")
+        if not plant.failed:
             plant.get_logger().info(plant.finish_summary())
+        result = plant.result()
+        plant.write_result()
+        return Outcome(result["verdict"] if not plant.failed else "internal error",
+                       result["verdict_line"], result)
     finally:
         for node in instances:
             if getattr(node, "csv", None):
@@ -226,7 +431,23 @@ def run_single_process(nodes, params_file, run_dir, stop: Stop) -> int:
             executor.remove_node(node)
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+
+
+def run_summary(run_dir: str, outcome: Outcome, nodes, wall: float, stop: Stop, args, argv) -> dict:
+    summary = {"verdict": outcome.kind, "verdict_line": outcome.line, "exit_code": outcome.exit_code,
+               "nodes": [n.name for n in nodes], "single_process": args.single_process, "network": args.network,
+               "wall_time_s": wall, "signal": stop.signal,
+               "children": {c.spec.name: c.code for c in stop.children},
+               "argv": sys.argv[1:] if argv is None else argv, "plant": outcome.plant}
+    csv_path = os.path.join(run_dir, "state.csv")
+    if os.path.exists(csv_path):
+        try:
+            from dicycle_plant.summary import SETTLE_BAND_DEG, summarize
+            summary["state"] = summarize(csv_path)
+            summary["state"]["settle_band_deg"] = SETTLE_BAND_DEG
+        except (ImportError, ValueError) as err:
+            summary["state"] = {"error": str(err)}
+    return summary
 
 
 def main(argv=None) -> int:
@@ -244,29 +465,46 @@ def main(argv=None) -> int:
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--metadata", default="{}", help="JSON object added to the bag's metadata")
     parser.add_argument("--state-csv", action="store_true", help="the plant writes <run>/state.csv")
+    parser.add_argument("--network", choices=MODES, default="local",
+                        help="local (default): DDS on this machine only; open: every interface (docs/network.md)")
+    parser.add_argument("--peers", default="", help="with --network open: hosts for ROS_STATIC_PEERS, comma-separated")
+    parser.add_argument("--token", type=int, help="the commander token (default: a random one per run); "
+                        "give the same one to every launcher of a graph split over hosts")
     parser.add_argument("-p", action="append", default=[], metavar="NODE.NAME:=VALUE")
     args = parser.parse_args(argv)
 
     unknown = set(args.without) - {n.name for n in NODES}
-    if unknown or "plant" in args.without:
-        parser.error(f"--without takes one of {[n.name for n in NODES[1:]]}")
+    if unknown:
+        parser.error(f"--without takes one of {[n.name for n in NODES]}")
+    if "plant" in args.without and args.network != "open":
+        parser.error("--without plant is for a graph split over hosts: it needs --network open")
     if args.record:
         args.extra.append("recorder")
     unknown = set(args.extra) - {n.name for n in OPTIONAL}
     if unknown:
         parser.error(f"--with takes one of {[n.name for n in OPTIONAL]}")
+    if args.single_process and "plant" in args.without:
+        parser.error("--single-process needs the plant")
+    try:
+        env = network_env(args.network, args.peers)
+    except ValueError as err:
+        parser.error(str(err))
     nodes = [n for n in NODES if n.name not in args.without] + [n for n in OPTIONAL if n.name in args.extra]
     run_dir = args.run_dir or os.path.join(ROOT, "runs", time.strftime("%Y%m%d-%H%M%S") + "-graph")
     os.makedirs(run_dir, exist_ok=True)
     try:
         doc = effective_parameters(args.params, args, nodes)
     except (OSError, ValueError, yaml.YAMLError) as err:
-        print(f"[graph] bad parameters: {err}", file=sys.stderr)
+        print(f"[graph] bad parameters: {err}", file=sys.stderr, flush=True)
+        print("[graph] verdict: bad parameters (exit code 2)", flush=True)
         return 2
-    if args.state_csv:
-        doc["plant"]["ros__parameters"]["record_csv"] = os.path.join(run_dir, "state.csv")
-    if "rider_profile" in args.extra:       # a deterministic external rider in lockstep
-        doc["plant"]["ros__parameters"].setdefault("wait_for_rider", True)
+    if "plant" in doc and any(n.name == "plant" for n in nodes):
+        plant = doc["plant"]["ros__parameters"]
+        plant["result_json"] = os.path.join(run_dir, "plant.json")
+        if args.state_csv:
+            plant["record_csv"] = os.path.join(run_dir, "state.csv")
+    else:
+        plant = {}
     if args.record:
         try:
             extra = json.loads(args.metadata)
@@ -290,41 +528,55 @@ def main(argv=None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    plant = doc["plant"]["ros__parameters"]
+    duration = plant.get("duration", node_defaults(SPECS["plant"])["duration"]) if plant else 0.0
     print(f"[graph] run folder {run_dir}: {', '.join(n.name for n in nodes)}; "
-          f"{plant.get('mode', 'lockstep')}, {plant['duration']:g} s, "
-          f"{'one process' if args.single_process else 'one process per node'}, "
-          f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}", flush=True)
+          f"{plant.get('mode', 'lockstep')}, {duration:g} s, " if plant else
+          f"[graph] run folder {run_dir}: {', '.join(n.name for n in nodes)} (no plant here), ", end="")
+    print(f"{'one process' if args.single_process else 'one process per node'}, "
+          f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, network {args.network}", flush=True)
     start = time.monotonic()
     if args.single_process:
+        os.environ.clear()
+        os.environ.update(env)                 # before rclpy starts its DDS participant
         log_path = os.path.join(run_dir, "graph.log")
         saved = os.dup(1), os.dup(2)
         with open(log_path, "w", encoding="utf-8") as log:
             os.dup2(log.fileno(), 1)
             os.dup2(log.fileno(), 2)
             try:
-                code = run_single_process(nodes, params_file, run_dir, stop)
+                outcome = run_single_process(nodes, params_file, run_dir, stop)
             except ValueError as err:        # ParameterError, SensorError, ...: a node refused its parameters
                 print(f"[graph] bad parameter: {err}", flush=True)
-                code = 2
+                outcome = Outcome("bad parameters", f"a node refused its parameters: {err}")
             finally:
                 sys.stdout.flush()
                 os.dup2(saved[0], 1)
                 os.dup2(saved[1], 2)
         logs = [log_path]
     else:
-        code = run_processes(nodes, params_file, run_dir, stop)
+        outcome = run_processes(nodes, params_file, run_dir, stop, env)
         logs = [c.log.name for c in stop.children]
     wall = time.monotonic() - start
-    summary = {"nodes": [n.name for n in nodes], "single_process": args.single_process, "exit_code": code,
-               "wall_time_s": wall, "duration_s": plant["duration"], "signal": stop.signal,
-               "children": {c.spec.name: c.code for c in stop.children}, "argv": sys.argv[1:] if argv is None else argv}
-    with open(os.path.join(run_dir, "graph.json"), "w", encoding="utf-8") as fh:
+    summary = run_summary(run_dir, outcome, nodes, wall, stop, args, argv)
+    with open(os.path.join(run_dir, "summary.json"), "w", encoding="utf-8") as fh:
         json.dump(summary, fh, indent=2)
-    how = "stopped by signal" if stop.signal is not None else f"exit code {code}"
-    print(f"[graph] {how} after {wall:.1f} s wall ({plant['duration'] / wall:.2f} x real time incl. start-up); "
-          f"logs in {run_dir}: {', '.join(os.path.basename(p) for p in logs)}", flush=True)
-    return code
+    with open(os.path.join(run_dir, "graph.json"), "w", encoding="utf-8") as fh:   # kept for older tools
+        json.dump({k: summary[k] for k in ("nodes", "single_process", "exit_code", "wall_time_s", "signal",
+                                            "children", "argv")}, fh, indent=2)
+    if args.record and os.path.exists(os.path.join(args.record, "metadata.yaml")):
+        try:
+            from dicycle_analysis.bags import annotate
+            annotate(args.record, "dicycle_result", {k: summary[k] for k in ("verdict", "verdict_line", "exit_code")}
+                     | {"plant": outcome.plant})
+        except (ImportError, ValueError, OSError) as err:
+            print(f"[graph] could not add the verdict to the bag's metadata: {err}", flush=True)
+    rate = (f" ({duration / wall:.2f} x real time incl. start-up)"
+            if outcome.plant and outcome.plant["t_end_s"] >= duration and wall else "")
+    print(f"[graph] {'stopped by signal' if stop.signal is not None else f'exit code {outcome.exit_code}'} "
+          f"after {wall:.1f} s wall{rate}; logs in {run_dir}: {', '.join(os.path.basename(p) for p in logs)}",
+          flush=True)
+    print(f"[graph] verdict: {outcome.line} (exit code {outcome.exit_code})", flush=True)
+    return outcome.exit_code
 
 
 if __name__ == "__main__":

@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     def one(job):
         domain = free_domains.pop()
         try:
-            env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+            env = dict(os.environ, ROS_DOMAIN_ID=str(domain))        # graph.py keeps DDS local
             return experiment.run(*job, args.out, args.duration, args.storage, not args.processes, env)
         finally:
             free_domains.append(domain)
@@ -72,20 +72,20 @@ def main(argv=None) -> int:
             elapsed = time.monotonic() - start
             eta = elapsed / done * (len(runs) - done)
             o = entry["outcome"]
-            status = "ok" if o.get("completed") else "FAILED"
-            print(f"[protocol] {done:3d}/{len(runs)} {s} {c:<13} r{r} {status:<6} "
+            status = o.get("verdict") or "FAILED"
+            print(f"[protocol] {done:3d}/{len(runs)} {s} {c:<13} r{r} {status:<12} "
                   f"peak tilt {o.get('peak_abs_pitch_deg', float('nan')):5.2f} deg  "
                   f"elapsed {elapsed:6.0f} s  eta {eta:5.0f} s", flush=True)
     with open(os.path.join(args.out, "index.csv"), "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(["subject", "condition", "repeat", "seed", "bag", "completed", "fell", "peak_abs_pitch_deg",
+        w.writerow(["subject", "condition", "repeat", "seed", "bag", "verdict", "exit_code", "peak_abs_pitch_deg",
                     "peak_speed_m_s", "wall_time_s"])
         for e in sorted(entries, key=lambda e: (e["subject"], e["condition"], e["repeat"])):
             o = e["outcome"]
-            w.writerow([e["subject"], e["condition"], e["repeat"], e.get("seed"), e.get("bag"), o.get("completed"),
-                        o.get("fell"), o.get("peak_abs_pitch_deg"), o.get("peak_speed_m_s"), e.get("wall_time_s")])
+            w.writerow([e["subject"], e["condition"], e["repeat"], e.get("seed"), e.get("bag"), o.get("verdict"),
+                        o.get("exit_code"), o.get("peak_abs_pitch_deg"), o.get("peak_speed_m_s"), e.get("wall_time_s")])
     failed = sum(not e["outcome"].get("completed") for e in entries)
-    print(f"[protocol] {len(runs)} runs in {time.monotonic() - start:.0f} s wall, {failed} failed; "
+    print(f"[protocol] {len(runs)} runs in {time.monotonic() - start:.0f} s wall, {failed} not balanced; "
           f"index {index_path}", flush=True)
     return 1 if failed else 0
 

@@ -1,8 +1,16 @@
 """Shared test set-up: DDS on this machine only, one ROS domain per test process."""
 import os
+import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+sys.path.insert(0, os.path.join(ROOT, "scripts"))
+from network import network_env  # noqa: E402
+
+# The project's local network settings (scripts/network.py: loopback and shared memory only),
+# whatever the caller's environment says; every node a test starts inherits them.
+_env = network_env("local")
+os.environ.clear()
+os.environ.update(_env)
 # Each pytest process gets its own domain (1-100 keeps Fast DDS ports in the Linux-safe range).
 os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 100)
 SHARED = os.path.join(os.path.dirname(ROOT), "shared")

@@ -100,7 +100,7 @@ def test_sqlite3_storage_and_the_writer_refuses_bad_use(tmp_path):
         bag.add_topic("/wheel_torque", "dicycle_msgs/msg/WheelTorque")
         for k in range(5):
             m = msg(header=Header(stamp=Time(sec=k, nanosec=5), frame_id=""), torque=float(k),
-                    motor_current=0.5 * k, controller_state=2)
+                    motor_current=0.5 * k, controller_state=2, token=7)
             bag.write("/wheel_torque", bytes(store.serialize_cdr(m, m.__msgtype__)))
     with Reader(path) as r:
         assert r.storage.__class__.__name__.lower().startswith("sqlite") or r.message_count == 5
@@ -215,7 +215,7 @@ for k in range(8):
     if k == 5 and flush:
         bag.flush()
     m = msg(header=Header(stamp=Time(sec=k, nanosec=0), frame_id=""), torque=float(k), motor_current=0.0,
-            controller_state=2)
+            controller_state=2, token=7)
     bag.write("/wheel_torque", bytes(store.serialize_cdr(m, m.__msgtype__)))
 print("written", flush=True)
 sys.stdin.read()                  # blocks until the test kills this process

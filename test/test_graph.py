@@ -116,37 +116,66 @@ def test_pushback_engages_above_the_speed_limit(tmp_path):
     assert min(x["pitch"] for x in r if x["t"] < 1.0) < -math.radians(1.0)
 
 
-def test_killing_the_estimator_reaches_the_safe_state_within_the_bound_and_the_rest_runs_on(tmp_path):
-    """Bound: SAFE_STOP within estimate_timeout (0.5 s) + the 20 ms watchdog period of the last
-    estimate's arrival [wall]; the torque then ramps to 0 over safe_ramp_time (0.5 s sim)."""
-    node = Watcher()
+def test_a_stale_estimate_reaches_the_safe_state_within_the_bound_and_the_torque_ramps_to_0(tmp_path):
+    """The controller's watchdog on its own (in a graph a dead estimator ends the run, see
+    test_trust.py): estimates stop, the plant's /clock goes on. Bound: SAFE_STOP within
+    estimate_timeout (0.5 s) + the 20 ms watchdog period of the last estimate's arrival [wall];
+    the torque then ramps to 0 over safe_ramp_time (0.5 s sim), answering each /clock."""
+    from rosgraph_msgs.msg import Clock
+
+    class Feeder(Node):
+        def __init__(self):
+            super().__init__("stale_feeder")
+            self.tilt_pub = self.create_publisher(TiltEstimate, "tilt", QOS)
+            self.clock_pub = self.create_publisher(Clock, "/clock", QOS)
+            self.torques, self.status = [], []
+            self.create_subscription(WheelTorque, "wheel_torque", self.torques.append, QOS)
+            self.create_subscription(ControllerStatus, "controller_status", self.status.append, QOS)
+
+        def stamp(self, k):
+            sec, nsec = divmod(k * 10_000_000, 1_000_000_000)
+            return sec, nsec
+
+        def send_tilt(self, k):
+            msg = TiltEstimate(theta=0.01, theta_rate=0.0)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = self.stamp(k)
+            self.tilt_pub.publish(msg)
+
+        def send_clock(self, k):
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = self.stamp(k)
+            self.clock_pub.publish(msg)
+
+    node = Feeder()
+    log = tmp_path / "controller.log"
     try:
-        proc = graph(tmp_path, "--duration", "40", "-p", "controller.k4:=8.0")
-        assert spin_until(node, lambda: len(node.states) > 200 and node.status, timeout=60.0)
-        pids = json.loads((tmp_path / "pids.json").read_text())
-        os.kill(pids["estimator"], signal.SIGKILL)
-        killed = time.monotonic()
-        got = spin_until(node, lambda: any(s.state == ControllerStatus.STATE_SAFE_STOP for s in node.status),
-                         timeout=5.0)
-        detected = time.monotonic() - killed
-        assert got, [s.reason for s in node.status[-3:]]
-        assert detected <= 0.5 + 0.02 + 0.3     # + the last estimate's age at the kill and DDS delivery
-        stop = next(s for s in node.status if s.state == ControllerStatus.STATE_SAFE_STOP)
-        assert "stale" in stop.reason
-        n = len(node.states)
-        assert spin_until(node, lambda: len(node.states) > n + 100, timeout=20.0)   # plant and imus run on
-        assert spin_until(node, lambda: node.torques and node.torques[-1].torque == 0.0, timeout=10.0)
-        assert all(math.isfinite(t.torque) for t in node.torques)
-        assert proc.poll() is None
-        proc.send_signal(signal.SIGTERM)
-        code, out = finish(proc, 30)
+        with node_process("dicycle_controller", "controller", [("encoder_wait", 0.0)], log_path=log):
+            assert spin_until(node, lambda: node.count_subscribers("tilt") >= 1
+                              and node.count_publishers("wheel_torque") >= 1, timeout=30.0)
+            k = 0
+            while not any(s.state == ControllerStatus.STATE_BALANCING for s in node.status) and k < 500:
+                node.send_tilt(k)
+                spin_until(node, lambda: len(node.torques) > k, timeout=0.2)
+                k += 1
+            assert any(s.state == ControllerStatus.STATE_BALANCING for s in node.status), log.read_text()
+            last = time.monotonic()
+            got = spin_until(node, lambda: any(s.state == ControllerStatus.STATE_SAFE_STOP for s in node.status),
+                             timeout=5.0)
+            detected = time.monotonic() - last
+            assert got, log.read_text()
+            assert detected <= 0.5 + 0.02 + 0.3          # + DDS delivery and scheduling
+            stop = next(s for s in node.status if s.state == ControllerStatus.STATE_SAFE_STOP)
+            assert "stale" in stop.reason
+            for j in range(k, k + 80):                   # the plant's clock goes on: each period answered
+                node.send_clock(j)
+                want = j * 10_000_000
+                assert spin_until(node, lambda: any(ns(t.header.stamp) == want for t in node.torques),
+                                  timeout=5.0), log.read_text()
     finally:
         node.destroy_node()
-    assert code == 130 and "estimator exited" in out and f"logs in {tmp_path}" in out
-    assert "watchdog" in (tmp_path / "controller.log").read_text()
-    children = json.loads((tmp_path / "pids.json").read_text())
-    for name, pid in children.items():
-        assert not os.path.exists(f"/proc/{pid}") or "zombie" in open(f"/proc/{pid}/status").read().lower(), name
+    assert all(math.isfinite(t.torque) for t in node.torques)
+    assert node.torques[-1].torque == 0.0 and node.torques[-1].controller_state == ControllerStatus.STATE_SAFE_STOP
+    assert "watchdog" in log.read_text()
 
 
 def test_power_up_is_refused_outside_the_start_limit(tmp_path):
@@ -158,7 +187,8 @@ def test_power_up_is_refused_outside_the_start_limit(tmp_path):
         drain(node, lambda: len(node.status) + len(node.torques) + len(node.states))
     finally:
         node.destroy_node()
-    assert code == 0, out
+    # no torque ever: the tilted vehicle falls, and the run says so (it used to exit 0)
+    assert code == 3 and json.loads((tmp_path / "summary.json").read_text())["verdict"] == "fell", out
     assert "power-up refused" in (tmp_path / "controller.log").read_text()
     assert node.status and all(s.state == ControllerStatus.STATE_OFF for s in node.status)
     assert node.torques and all(t.torque == 0.0 for t in node.torques)

@@ -100,10 +100,9 @@ def test_bad_torque_is_rejected_counted_and_never_integrated(tmp_path):
         after = node.states[stamp + PERIOD_NS]
         assert after.wheel_torque == 0.0          # motor off for the rejected period
         assert all(math.isfinite(getattr(after, f)) for f in ("pitch", "x", "energy"))
-    counts = [kv.value for d in node.diags for s in d.status for kv in s.values
-              if kv.key == "rejected_wheel_torque"]
-    assert counts and counts[-1] == "3"
-    assert "rejected wheel torque" in (tmp_path / "plant_run.log").read_text()
+    counts = {kv.key: kv.value for d in node.diags for s in d.status for kv in s.values}
+    assert counts["rejected_wheel_torque_non_finite"] == "2" and counts["rejected_wheel_torque_out_of_range"] == "1"
+    assert "refused wheel torque" in (tmp_path / "plant_run.log").read_text()
 
 
 def test_realtime_mode_paces_with_the_wall_clock(tmp_path):
@@ -138,10 +137,11 @@ def test_bad_parameter_stops_the_node_naming_it(param, value, words):
 
 def test_start_gate_waits_for_matched_readers_and_gives_up_with_an_error():
     """start_subscribers = 3 with nobody listening: no state is published, and after
-    start_timeout the plant exits 1 naming the parameter (the positive path, where the
-    plant starts once the readers match, is the estimator graph test)."""
+    start_timeout the plant exits with the verdict stalled (5) naming the parameter (the
+    positive path, where the plant starts once the readers match, is the estimator graph test)."""
     out = subprocess.run([executable("dicycle_plant", "plant"), "--ros-args", "-p", "start_subscribers:=3",
                           "-p", "start_timeout:=1.0", "-r", "__ns:=/gate_test"],
                          capture_output=True, text=True, timeout=30)
-    assert out.returncode == 1
-    assert "start_subscribers = 3" in out.stdout + out.stderr and "not started" in out.stdout + out.stderr
+    assert out.returncode == 5
+    text = out.stdout + out.stderr
+    assert "start_subscribers = 3" in text and "verdict: stalled at t = 0.000 s" in text

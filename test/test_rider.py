@@ -7,7 +7,7 @@ import pytest
 from dicycle_controller.ground_truth_run import ground_truth_run
 from dicycle_controller.law import BalanceGains
 from dicycle_controller.profiles import Profile, ProfileError, read_csv_table
-from dicycle_plant.config import PlantConfig, parse_schedule
+from dicycle_plant.config import PARAMETERS, PlantConfig, parse_schedule
 from dicycle_plant.loop import PlantLoop
 from dicycle_plant.model import FullModelParams
 from dicycle_plant.params import ParameterError, rider_preset
@@ -74,18 +74,19 @@ def test_bad_rider_parameters_are_refused_naming_them():
 def loop_with(**overrides):
     values = dict(package_defaults("dicycle_plant", "plant.yaml"))
     values.update(overrides)
-    values = {k: float(v) if isinstance(v, int) and not isinstance(v, bool) and k != "start_subscribers" else v
-              for k, v in values.items()}
+    values = {k: float(v) if PARAMETERS[k][0] is float else v for k, v in values.items()}
     return PlantLoop(PlantConfig.from_values(values))
 
 
 @pytest.mark.parametrize("mode", ["add", "replace"])
 def test_external_rider_adds_or_replaces_and_a_silent_publisher_falls_back(mode):
-    loop = loop_with(rider_model="postural", initial_pitch=0.05, external_rider=mode, rider_timeout=0.05)
+    loop = loop_with(rider_model="postural", initial_pitch=0.05, external_rider=mode, rider_timeout=0.05,
+                     rider_sources="test:*")
     for _ in range(20):                     # let the built-in rider react (delay 0.15 s)
         loop.step(0.0)
     builtin = loop.builtin_rider
-    assert loop.offer_rider(loop.stamp_ns, 7.0, 1.5)
+    assert loop.offer_rider(loop.stamp_ns, 9.0, 1.5, "intruder") == "foreign"    # undeclared: refused
+    assert loop.offer_rider(loop.stamp_ns, 7.0, 1.5, "test:unit") is None
     tau_h, tau_p = loop._rider_inputs()
     own = builtin.torque(loop.stamp_ns / 1e9, loop.sim.outputs())
     assert tau_p == 1.5

@@ -7,5 +7,5 @@
     start_offset: 0.0      # skip this much of the bag's start [s]
     topics: ""             # comma-separated topics to replay, "" = all
     publish_clock: true    # publish /clock from the bag stamps (unless the bag's own /clock is replayed)
-    wait_for_subscribers: 0   # every replayed topic needs this many matched subscribers before the start [count]
+    wait_for_subscribers: 1   # every replayed topic needs this many matched subscribers before the start [count]
     wait_timeout: 30.0     # [s]

@@ -202,6 +202,22 @@ def custom_data(path) -> dict:
     return custom
 
 
+def annotate(path, key: str, value) -> None:
+    """Add (or replace) one custom_data entry (JSON-encoded) in a closed bag's metadata.yaml,
+    e.g. the run's verdict once the run has ended; the message data are not touched."""
+    meta = Path(path, "metadata.yaml")
+    if not meta.exists():
+        raise BagError(f"{path} has no metadata.yaml (not closed?); cannot annotate it")
+    info = yaml.safe_load(meta.read_text(encoding="utf-8")) or {}
+    bag_info = info.setdefault("rosbag2_bagfile_information", {})
+    custom = bag_info.get("custom_data") or {}
+    custom[str(key)] = value if isinstance(value, str) else json.dumps(value)
+    bag_info["custom_data"] = custom
+    tmp = meta.with_suffix(".yaml.tmp")
+    tmp.write_text(yaml.safe_dump(info, sort_keys=False), encoding="utf-8")
+    os.replace(tmp, meta)
+
+
 def bag_metadata(path, typestore=None) -> dict:
     """Topics with types and counts, duration, and the custom_data (JSON-decoded) of a bag."""
     reader = open_reader(path, typestore)

@@ -30,7 +30,8 @@ PARAMETERS = {
     "start_offset": (float, "s", "skip this much of the bag's start", 0.0, 1e7),
     "topics": (str, "", "comma-separated topics to replay, '' = all", None, None),
     "publish_clock": (bool, "", "publish /clock from the bag stamps", None, None),
-    "wait_for_subscribers": (int, "count", "matched subscribers every replayed topic must have before starting", 0, 1000),
+    "wait_for_subscribers": (int, "count", "matched readers each replayed topic that has readers in the graph "
+                             "must have before the replay starts (at least one topic must), 0 = start at once", 0, 1000),
     "wait_timeout": (float, "s", "give up waiting for them after this", 0.0, 3600.0),
 }
 
@@ -90,10 +91,18 @@ class PlayerNode(Node):
             return True
         deadline = time.monotonic() + self.v["wait_timeout"]
         while time.monotonic() < deadline:
-            if all(pub.get_subscription_count() >= need for pub in self.pubs.values()):
+            if self._subscribers_ready(need):
                 return True
             executor.spin_once(timeout_sec=0.05)
         return False
+
+    def _subscribers_ready(self, need: int) -> bool:
+        """At least one replayed topic has `need` matched readers, and so has every topic that
+        a reader in the graph has asked for (a topic nobody reads does not hold the start)."""
+        matched = {topic: pub.get_subscription_count() for topic, pub in self.pubs.items()}
+        asked = [t for t in self.pubs if self.count_subscribers(self.pubs[t].topic_name) > 0]
+        return (any(n >= need for n in matched.values())
+                and all(matched[t] >= need for t in asked))
 
     def play(self, executor) -> None:
         rate = self.v["rate"]

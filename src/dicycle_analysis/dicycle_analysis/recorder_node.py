@@ -38,6 +38,10 @@ PARAMETERS = {
     "topics": (str, "", "comma-separated absolute topic names, '' = every dicycle topic", None, None),
     "metadata_json": (str, "", "JSON object stored in the bag's custom_data (scenario, seed, ...)", None, None),
     "flush_period": (float, "s", "hand the written data to the OS this often (wall time): what a SIGKILL can lose", 0.05, 60.0),
+    "wait_topics": (str, "", "comma-separated topics that must have a matched publisher before the recorder "
+                    "subscribes to /state (the plant's start gate then counts it): nothing from t = 0 is lost", None, None),
+    "best_effort_topics": (str, "", "comma-separated topics recorded best effort (a sensor driver's "
+                           "best-effort publisher); every other topic is recorded reliably", None, None),
 }
 
 
@@ -65,18 +69,42 @@ class RecorderNode(Node):
             raise ParameterError(str(err)) from err
         self.closed = False
         self.last_write = time.monotonic()
+        best_effort = {t.strip() for t in v["best_effort_topics"].split(",") if t.strip()}
+        self.wait_topics = [t.strip() for t in v["wait_topics"].split(",") if t.strip()]
+        unknown = [t for t in self.wait_topics + sorted(best_effort) if t not in wanted]
+        if unknown:
+            raise ParameterError(f"wait_topics/best_effort_topics {unknown} are not recorded; recorded: {wanted}")
+        self.subscriptions_by_topic = {}
+        self._deferred = []                 # /state last: see wait_topics
         for topic in wanted:
-            msgtype = DICYCLE_TOPICS[topic]
-            self.bag.add_topic(topic, msgtype)
-            reliability = (ReliabilityPolicy.BEST_EFFORT if topic in BEST_EFFORT_TOPICS
-                           else ReliabilityPolicy.RELIABLE)
+            self.bag.add_topic(topic, DICYCLE_TOPICS[topic])
+            reliability = ReliabilityPolicy.BEST_EFFORT if topic in best_effort else ReliabilityPolicy.RELIABLE
             qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10_000, reliability=reliability)
-            # relative names (all but /clock), so a namespace remap moves the recorder with its graph
-            name = topic if topic == "/clock" else topic[1:]
-            self.create_subscription(get_message(msgtype), name, self._writer_for(topic), qos, raw=True)
+            if topic == "/state" and self.wait_topics:
+                self._deferred.append((topic, qos))
+            else:
+                self._subscribe(topic, qos)
+        if self._deferred:
+            self._ready_timer = self.create_timer(0.01, self._subscribe_state_when_ready)
         self.create_timer(v["flush_period"], self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording {len(wanted)} topics to {v['bag_path']} ({v['storage']}), "
                                f"flushed every {v['flush_period']:g} s")
+
+    def _subscribe(self, topic, qos):
+        # relative names (all but /clock), so a namespace remap moves the recorder with its graph
+        name = topic if topic == "/clock" else topic[1:]
+        self.subscriptions_by_topic[topic] = self.create_subscription(
+            get_message(DICYCLE_TOPICS[topic]), name, self._writer_for(topic), qos, raw=True)
+
+    def _subscribe_state_when_ready(self):
+        """Subscribe to /state once every wait topic has a matched publisher: the plant waits for
+        this reader before it publishes t = 0, so each topic's first message is recorded."""
+        if all(self.subscriptions_by_topic[t].get_publisher_count() > 0 for t in self.wait_topics):
+            self._ready_timer.cancel()
+            for topic, qos in self._deferred:
+                self._subscribe(topic, qos)
+            self._deferred = []
+            self.get_logger().info(f"every wait topic matched ({', '.join(self.wait_topics)}): recording /state")
 
     def _flush(self):
         if not self.closed:

@@ -81,9 +81,11 @@ def analyse_bag(path, typestore=None) -> dict:
     custom = custom_data(path) if path.is_dir() else {}
     analyzers, imu_topic, imu_axes = _collect(path, typestore)
     params = custom.get("parameters", {}) if isinstance(custom.get("parameters"), dict) else {}
+    result = custom.get("dicycle_result") if isinstance(custom.get("dicycle_result"), dict) else {}
     out = {"bag": str(path), "scenario": custom.get("scenario"), "subject": custom.get("subject"),
            "repeat": custom.get("repeat"), "seed": custom.get("seed"), "imu_topic": imu_topic,
-           "imu_axes": imu_axes, "sources": {}}
+           "imu_axes": imu_axes, "verdict": result.get("verdict"), "verdict_line": result.get("verdict_line"),
+           "sources": {}}
     for name, analyzer in analyzers.items():
         if len(analyzer.samples) < 16:
             continue
@@ -153,12 +155,21 @@ def verdicts(m) -> list:
     return out
 
 
-def analyse_protocol(folder, out_dir, typestore=None, figures: bool = True) -> dict:
-    """A protocol folder (index.jsonl + bags) -> report folder: report.json, report.md, figures."""
+def counts_in_averages(run: dict, include_failed: bool = False) -> bool:
+    """A run enters the swing-frequency averages when it ended balanced; a run of another
+    verdict (fell, safe-stopped, stalled, a node died) only with include_failed. A bag with no
+    recorded verdict (a real vehicle's, or one older than verdicts) counts: there is nothing
+    to say it failed."""
+    return include_failed or run.get("verdict") in (None, "balanced")
+
+
+def analyse_protocol(folder, out_dir, typestore=None, figures: bool = True, include_failed: bool = False) -> dict:
+    """A protocol folder (index.jsonl + bags) -> report folder: report.json, report.md, figures.
+    Runs that did not end balanced are flagged, and left out of the averages unless include_failed."""
     folder, out_dir = Path(folder), Path(out_dir)
     index = folder / "index.jsonl"
     if (folder / "metadata.yaml").exists() or folder.is_file():        # one bag
-        return write_report([analyse_bag(folder, typestore)], [], out_dir, figures)
+        return write_report([analyse_bag(folder, typestore)], [], out_dir, figures, include_failed)
     if not index.exists():
         raise BagError(f"{folder} has no index.jsonl (not a protocol folder)")
     typestore = typestore or dicycle_typestore()
@@ -169,28 +180,38 @@ def analyse_protocol(folder, out_dir, typestore=None, figures: bool = True) -> d
             errors.append({"run": e, "error": "no bag"})
             continue
         try:
-            runs.append(analyse_bag(folder / e["bag"], typestore))
+            run = analyse_bag(folder / e["bag"], typestore)
         except BagError as err:
             errors.append({"bag": e["bag"], "error": str(err)})
+            continue
+        verdict = (e.get("outcome") or {}).get("verdict")
+        if run["verdict"] is None and verdict:          # the index knows when the bag does not
+            run["verdict"], run["verdict_line"] = verdict, e["outcome"].get("verdict_line")
+        runs.append(run)
     if not runs:
         raise BagError(f"no readable bag in {folder}")
-    return write_report(runs, errors, out_dir, figures)
+    return write_report(runs, errors, out_dir, figures, include_failed)
 
 
-def swing_table(runs) -> dict:
-    """{condition: {subject: mean swing frequency of the main source's tilt [Hz]}}."""
+def swing_table(runs, include_failed: bool = False) -> dict:
+    """{condition: {subject: mean swing frequency of the main source's tilt [Hz]}} over the runs
+    that count (counts_in_averages)."""
     table = {}
     for r in runs:
+        if not counts_in_averages(r, include_failed):
+            continue
         f = r["sources"][r["main_source"]].get("tilt", {}).get("frequency_hz")
         if f is not None and math.isfinite(f):
             table.setdefault(r["scenario"] or "(no scenario)", {}).setdefault(r["subject"] or "-", []).append(f)
     return {c: {s: float(np.mean(v)) for s, v in sorted(d.items())} for c, d in sorted(table.items())}
 
 
-def write_report(runs, errors, out_dir, figures=True) -> dict:
+def write_report(runs, errors, out_dir, figures=True, include_failed=False) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
-    table = swing_table(runs)
-    report = {"runs": runs, "errors": errors, "swing_frequency_table_hz": table, "paper_hz": PAPER}
+    table = swing_table(runs, include_failed)
+    flagged = [r["bag"] for r in runs if not counts_in_averages(r)]
+    report = {"runs": runs, "errors": errors, "swing_frequency_table_hz": table, "paper_hz": PAPER,
+              "not_balanced": flagged, "averages_include_failed": include_failed}
     if figures:
         from .figures import all_figures
         report["figures"] = all_figures(runs, out_dir)
@@ -198,7 +219,7 @@ def write_report(runs, errors, out_dir, figures=True) -> dict:
         for src in r["sources"].values():
             src.pop("spectrum", None)
     (out_dir / "report.json").write_text(json.dumps(report, indent=1, default=_json), encoding="utf-8")
-    (out_dir / "report.md").write_text(markdown(runs, errors, table), encoding="utf-8")
+    (out_dir / "report.md").write_text(markdown(runs, errors, table, include_failed), encoding="utf-8")
     return report
 
 
@@ -210,8 +231,13 @@ def _json(v):
     raise TypeError(type(v))
 
 
-def markdown(runs, errors, table) -> str:
+def markdown(runs, errors, table, include_failed=False) -> str:
     lines = ["# Swing frequency and resonance report", ""]
+    failed = [r for r in runs if not counts_in_averages(r)]
+    if failed:
+        lines += [f"**{len(failed)} of {len(runs)} runs did not end balanced** and are "
+                  f"{'included in' if include_failed else 'left out of'} the averages: "
+                  + "; ".join(f"{_run_name(r)} ({r['verdict_line'] or r['verdict']})" for r in failed), ""]
     subjects = sorted({s for d in table.values() for s in d})
     lines += ["## Swing frequency per subject and condition [Hz] (main source: estimator tilt)", "",
               "| condition | " + " | ".join(subjects) + " | paper |", "|---" * (len(subjects) + 2) + "|"]
@@ -229,19 +255,25 @@ def markdown(runs, errors, table) -> str:
               f"k3' >= {m['k3_bound_corrected']:.1f} N·m·s/rad"]
     for v in m["verdicts"]:
         lines.append(f"- **printed vs corrected:** {v}")
-    lines += ["", "## Runs", "", "| bag | subject | condition | swing [Hz] | confidence | frame tilt range [deg] "
-              "| rider tilt range [deg] | theta_dot0 [rad/s] |", "|---|---|---|---|---|---|---|---|"]
+    lines += ["", "## Runs", "", "| bag | subject | condition | verdict | swing [Hz] | confidence "
+              "| frame tilt range [deg] | rider tilt range [deg] | theta_dot0 [rad/s] |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for r in runs:
         s = r["sources"][r["main_source"]]
         rider = r["sources"].get("rider", {}).get("tilt_range_deg", math.nan)
         t = s.get("tilt", {})
-        lines.append(f"| {Path(r['bag']).name if Path(r['bag']).is_file() else Path(r['bag']).parent.name} | "
-                     f"{r['subject'] or '-'} | {r['scenario'] or '-'} | "
+        lines.append(f"| {_run_name(r)} | {r['subject'] or '-'} | {r['scenario'] or '-'} | "
+                     f"{r.get('verdict') or 'not recorded'} | "
                      f"{t.get('frequency_hz', math.nan):.3f} | {t.get('confidence', math.nan):.2f} | "
                      f"{s['tilt_range_deg']:.2f} | {rider:.2f} | {s['theta_dot0']:.3f} |")
     if errors:
         lines += ["", "## Not analysed", ""] + [f"- {e.get('bag', e.get('run'))}: {e['error']}" for e in errors]
     return "\n".join(lines) + "\n"
+
+
+def _run_name(run) -> str:
+    bag = Path(run["bag"])
+    return bag.name if bag.is_file() else bag.parent.name
 
 
 def scaled_terms(base, com_height=None, own_inertia=None):

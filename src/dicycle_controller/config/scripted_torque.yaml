@@ -12,3 +12,4 @@
     amplitude: 0.0          # constant torque or sine amplitude [N·m]
     frequency: 1.0          # sine frequency [Hz]
     record_csv: ""          # if set, every received state is written to this CSV file
+    command_token: 0        # WheelTorque.token, as the plant's command_token [-]

@@ -32,6 +32,10 @@ PARAMETERS = {
     "mat_default": (bool, "", "rider mat state until a mat_pressed message arrives", None, None),
     "wheel_radius": (float, "m", "wheel radius for the speed, as in the plant", 0.05, 1.0),
     "encoder_wait": (float, "s", "wall time an estimate waits for the encoder sample of its stamp", 0.0, 10.0),
+    "command_token": (int, "-", "WheelTorque token the plant obeys (scripts/graph.py draws one per run)",
+                      0, 2 ** 63 - 1),
+    "wait_readers": (str, "", "'wheel_torque:N,controller_status:M': matched readers each output needs before "
+                     "the node subscribes to tilt and wheel_encoder (dicycle_plant.output_gate), '' = none", None, None),
 }
 
 LIVE = ("mode", "k1", "k2", "k3", "k4", "torque_constant", "max_current", "max_torque", "max_torque_rate",
@@ -46,12 +50,13 @@ class ControllerNodeConfig:
     mat_default: bool
     wheel_radius: float
     encoder_wait: float
+    command_token: int
 
     @classmethod
     def from_values(cls, v: dict) -> "ControllerNodeConfig":
         return cls(settings=settings_from_values(v), auto_power_on=bool(v["auto_power_on"]),
                    mat_default=bool(v["mat_default"]), wheel_radius=float(v["wheel_radius"]),
-                   encoder_wait=float(v["encoder_wait"]))
+                   encoder_wait=float(v["encoder_wait"]), command_token=int(v["command_token"]))
 
 
 def settings_from_values(v: dict) -> ControllerSettings:

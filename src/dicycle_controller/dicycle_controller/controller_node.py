@@ -21,6 +21,7 @@ import time
 
 import rclpy
 from dicycle_msgs.msg import ControllerStatus, RiderTorque, TiltEstimate, WheelTorque
+from dicycle_plant.output_gate import OutputGate, parse_wait_readers
 from dicycle_plant.params import ParameterError
 from dicycle_plant.pairing import StampPairing
 from dicycle_plant.ros_params import declare_from_table, package_defaults
@@ -63,12 +64,17 @@ class ControllerNode(Node):
         self.answered_clock = None
         self.last_state = None
         self.power_tried = False
+        self.plant_seen = False             # a wheel_torque reader was matched once
+        self.run_over = False
 
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self.torque_pub = self.create_publisher(WheelTorque, "wheel_torque", reliable)
         self.status_pub = self.create_publisher(ControllerStatus, "controller_status", reliable)
-        self.create_subscription(TiltEstimate, "tilt", self._on_tilt, reliable)
-        self.create_subscription(JointState, "wheel_encoder", self._on_encoder, reliable)
+        wanted = parse_wait_readers(self.values["wait_readers"], ("wheel_torque", "controller_status"))
+        self.gate = OutputGate(self, wanted, {"wheel_torque": self.torque_pub, "controller_status": self.status_pub},
+                               lambda: (self.create_subscription(TiltEstimate, "tilt", self._on_tilt, reliable),
+                                        self.create_subscription(JointState, "wheel_encoder", self._on_encoder,
+                                                                 reliable)))
         self.create_subscription(Bool, "mat_pressed", self._on_mat, reliable)
         self.create_subscription(RiderTorque, "rider_torque", self._on_rider, reliable)
         self.reliable = reliable
@@ -150,6 +156,12 @@ class ControllerNode(Node):
         if self.clock_sub is None and self._stale():
             # the lockstep plant re-sends its waiting state and clock every resend_period
             self.clock_sub = self.create_subscription(Clock, "/clock", self._on_clock, self.reliable)
+        if self.core.supervisor.state in ACTIVE and self._stale() and self._plant_gone():
+            # the run is over, not the estimator: the plant stopped taking commands
+            if not self.run_over:
+                self.run_over = True
+                self.get_logger().info("the plant stopped taking wheel_torque: run over, no more commands")
+            return
         if self.core.supervisor.state in ACTIVE and self._stale():
             cmd = self.core.command(self.core._last_t or 0.0, math.nan, math.nan, False, *self.latest_speed,
                                     self.rider_present, self.pedal_torque)
@@ -160,6 +172,12 @@ class ControllerNode(Node):
             stamp = WheelTorque().header.stamp
             stamp.sec, stamp.nanosec = int(last), int(round((last % 1.0) * 1e9)) % NS
             self._publish_status(stamp, cmd, self.latest_speed[0])
+
+    def _plant_gone(self) -> bool:
+        """No reader of wheel_torque is matched any more, after one was (the plant ended its run)."""
+        matched = self.torque_pub.get_subscription_count()
+        self.plant_seen = self.plant_seen or matched > 0
+        return self.plant_seen and matched == 0
 
     def _stale(self) -> bool:
         return (self.last_estimate_wall is not None
@@ -179,7 +197,8 @@ class ControllerNode(Node):
 
     # ---- outputs --------------------------------------------------------------------------
     def _publish(self, header, cmd, speed):
-        out = WheelTorque(torque=cmd.torque, motor_current=cmd.current, controller_state=cmd.state)
+        out = WheelTorque(torque=cmd.torque, motor_current=cmd.current, controller_state=cmd.state,
+                          token=self.cfg.command_token)
         out.header = header
         self.torque_pub.publish(out)
         self._publish_status(header.stamp, cmd, speed)

@@ -33,6 +33,7 @@ PARAMETERS = {
     "amplitude": (float, "N·m", "constant torque or sine amplitude", -1e4, 1e4),
     "frequency": (float, "Hz", "sine frequency", 0.0, 1e3),
     "record_csv": (str, "", "CSV file for every received state, '' = none", None, None),
+    "command_token": (int, "-", "WheelTorque token, as the plant's command_token", 0, 2 ** 63 - 1),
 }
 
 
@@ -54,11 +55,13 @@ class ScriptedTorqueNode(Node):
         self.create_subscription(PlantState, "state", self._on_state, qos)
         self._csv = StateCsvWriter(v["record_csv"]) if v["record_csv"] else None
         self.answered = 0
+        self.token = v["command_token"]
 
     def _on_state(self, msg: PlantState):
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         tau = self.script.torque(t, msg.pitch, msg.pitch_rate, msg.phi_dot)
-        out = WheelTorque(torque=tau, motor_current=tau / self.script.gains.torque_constant)
+        out = WheelTorque(torque=tau, motor_current=tau / self.script.gains.torque_constant,
+                          token=self.token)
         out.header = msg.header
         self.pub.publish(out)
         self.answered += 1

@@ -15,3 +15,4 @@
     jerk_psd: 4.0                  # aided model's white-jerk density [(m/s^3)^2 s]
     encoder_wait: 0.5              # wall time an IMU sample waits for its encoder sample (lockstep determinism under load) [s]
     lever_arm: 0.30                # accelerometer above the axle, as the frame imu's mount_distance [m]
+    wait_readers: ""               # "tilt:N,imu/data:M" matched before subscribing to the inputs

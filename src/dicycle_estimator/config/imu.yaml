@@ -8,3 +8,4 @@
     seed: 1                        # noise seed
     frame_id: ""                   # "" = "<mount>_imu"
     publish_encoder: true          # also publish wheel_encoder (sensor_msgs/JointState)
+    wait_readers: ""               # "imu/data_raw:N,wheel_encoder:M" matched before subscribing to state

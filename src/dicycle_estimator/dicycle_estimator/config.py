@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dicycle_plant.output_gate import parse_wait_readers
+
 from .complementary import ComplementaryFilter, ComplementaryGains
 from .imu import ImuConfig
 from .kalman import Gates, Odometry, TiltKalman, noise_from_imu
@@ -45,6 +47,8 @@ IMU_PARAMETERS = {
     "seed": (int, "", "noise seed; the same seed gives the same samples", 0, 2 ** 31 - 1),
     "frame_id": (str, "", "frame_id of the published Imu", None, None),
     "publish_encoder": (bool, "", "also publish the wheel encoder as sensor_msgs/JointState", None, None),
+    "wait_readers": (str, "", "'imu/data_raw:N,wheel_encoder:M': matched readers each output needs before the "
+                     "node subscribes to state (so the plant's start gate waits for them), '' = none", None, None),
 }
 
 ESTIMATOR_PARAMETERS = {
@@ -63,6 +67,9 @@ ESTIMATOR_PARAMETERS = {
     "encoder_wait": (float, "s", "wall time an IMU sample waits for its encoder sample", 0.0, 10.0),
     "lever_arm": (float, "m", "encoder-aided Kalman: accelerometer height above the pitch pivot (axle) along the "
                   "sensor's up axis, for the rotation's tangential and centripetal terms; 0 = none", -5.0, 5.0),
+    "wait_readers": (str, "", "'tilt:N,imu/data:M': matched readers each output needs before the node "
+                     "subscribes to its inputs (the loop's start gate, dicycle_plant.output_gate), '' = none",
+                     None, None),
 }
 
 CHOICES = {"mount": ("frame", "rider"), "filter": ("kalman", "complementary")}
@@ -93,6 +100,7 @@ class ImuNodeConfig:
     encoder: WheelEncoder
     frame_id: str
     publish_encoder: bool
+    wait_readers: dict           # {output name: matched readers} before subscribing to state
 
     @classmethod
     def from_values(cls, v: dict) -> "ImuNodeConfig":
@@ -100,7 +108,9 @@ class ImuNodeConfig:
                       seat_height=v["seat_height"], seat_angle=v["seat_angle"])
         return cls(imu=imu_config_from_values(v, v["seed"]), mount=mount,
                    encoder=WheelEncoder(int(v["encoder_counts_per_rev"])),
-                   frame_id=v["frame_id"] or f"{mount.body}_imu", publish_encoder=bool(v["publish_encoder"]))
+                   frame_id=v["frame_id"] or f"{mount.body}_imu", publish_encoder=bool(v["publish_encoder"]),
+                   wait_readers=parse_wait_readers(
+                       v["wait_readers"], ("imu/data_raw", "wheel_encoder") if v["publish_encoder"] else ("imu/data_raw",)))
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState
 
+from dicycle_plant.output_gate import OutputGate, parse_wait_readers
 from dicycle_plant.params import ParameterError
 from dicycle_plant.pairing import StampPairing
 from dicycle_plant.ros_params import declare_from_table, refuse_live_changes
@@ -93,15 +94,20 @@ class EstimatorNode(Node):
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self.tilt_pub = self.create_publisher(TiltEstimate, "tilt", reliable)
         self.imu_pub = self.create_publisher(Imu, "imu/data", reliable)
-        self.create_subscription(Imu, "imu/data_raw", self._on_imu, qos_profile_sensor_data)
-        if self.wants_encoder:
-            self.create_subscription(JointState, "wheel_encoder", self._on_encoder, reliable)
-            self.create_timer(0.01, self._flush_expired)
+        self._reliable = reliable
+        wanted = parse_wait_readers(values["wait_readers"], ("tilt", "imu/data"))
+        self.gate = OutputGate(self, wanted, {"tilt": self.tilt_pub, "imu/data": self.imu_pub}, self._open_inputs)
         self.get_logger().info(f"estimator: {self.cfg.filter} filter, axes forward {self.cfg.axes.forward} "
                                f"up {self.cfg.axes.up}")
 
 
     # ---- inputs ---------------------------------------------------------------------------
+    def _open_inputs(self):
+        self.create_subscription(Imu, "imu/data_raw", self._on_imu, qos_profile_sensor_data)
+        if self.wants_encoder:
+            self.create_subscription(JointState, "wheel_encoder", self._on_encoder, self._reliable)
+            self.create_timer(0.01, self._flush_expired)
+
     def _on_encoder(self, msg: JointState):
         if not msg.velocity or not math.isfinite(msg.velocity[0]):
             self.get_logger().warn("wheel_encoder message without a finite velocity: ignored",

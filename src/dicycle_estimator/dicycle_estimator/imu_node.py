@@ -1,7 +1,8 @@
 """Simulated IMU node: one ADXL335 + LISY300AL on the frame or the rider's waistband.
 
 Subscribes  state (dicycle_msgs/PlantState, ground truth)
-Publishes   imu/data_raw (sensor_msgs/Imu, sensor-data QoS), and on the frame instance
+Publishes   imu/data_raw (sensor_msgs/Imu, reliable: it serves sensor-data (best-effort) readers
+            and lets a recorder keep every sample), and on the frame instance
             wheel_encoder (sensor_msgs/JointState: wheel angle [rad], speed [rad/s])
 
 One sample per plant state, stamped with the state's stamp. A re-sent state (the lockstep
@@ -17,9 +18,10 @@ from dicycle_msgs.msg import PlantState
 from dicycle_plant.executors import spin
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
+from dicycle_plant.output_gate import OutputGate
 from dicycle_plant.params import ParameterError
 from dicycle_plant.ros_params import declare_from_table, refuse_live_changes
 
@@ -59,11 +61,13 @@ class ImuNode(Node):
         self.accel_var = self.cfg.imu.accel_variance()
         self.rate_var = self.cfg.imu.gyro_variance()
         refuse_live_changes(self, "imu parameters {names} are fixed; restart the node")
-        self.pub = self.create_publisher(Imu, "imu/data_raw", qos_profile_sensor_data)
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        self.pub = self.create_publisher(Imu, "imu/data_raw", reliable)
         self.enc_pub = (self.create_publisher(JointState, "wheel_encoder", reliable)
                         if self.cfg.publish_encoder else None)
-        self.create_subscription(PlantState, "state", self._on_state, reliable)
+        # subscribes to state (the plant's start gate counts it) once its outputs have their readers
+        self.gate = OutputGate(self, self.cfg.wait_readers, {"imu/data_raw": self.pub, "wheel_encoder": self.enc_pub},
+                               lambda: self.create_subscription(PlantState, "state", self._on_state, reliable))
         self._last_stamp = None
         self._last_msgs = None
         self.published = 0

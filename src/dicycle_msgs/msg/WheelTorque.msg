@@ -11,3 +11,8 @@ float64 motor_current   # motor current i behind the torque [A]; NaN when not mo
 
 # Controller state that produced the command (same constants as ControllerStatus).
 uint8 controller_state
+
+# Per-run commander token [-]: the plant integrates a command only when this equals its own
+# command_token (scripts/graph.py draws one per run and gives it to the plant and the
+# controller), so a stray publisher, another run or a replayed bag cannot drive the wheels.
+uint64 token

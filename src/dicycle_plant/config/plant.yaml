@@ -45,3 +45,9 @@
     rider_stop_hold: 1.0         # [s]
     external_rider: add          # an external rider_torque "add"s to the built-in rider or "replace"s it
     wait_for_rider: false        # lockstep: also wait for the rider_torque stamped t_k of each period
+    rider_sources: ""            # RiderTorque sources accepted (fnmatch patterns, comma-separated), "" = none
+    command_token: 0             # WheelTorque.token obeyed; scripts/graph.py draws a random one per run [-]
+    fall_angle: 0.8              # |frame or rider pitch| beyond this ends the run: fell (docs/verdicts.md) [rad]
+    stall_timeout: 2.0           # lockstep: no accepted torque for this wall time ends the run: stalled [s]
+    result_json: ""              # verdict, command counts and deadlines written here at exit, "" = none
+    wait_readers: ""             # "/clock:N,diagnostics:M" matched (writer side) before t = 0 is published

@@ -58,6 +58,17 @@ PARAMETERS = {
     "rider_stop_hold": (float, "s", "how long the rider leans back", 0.0, 60.0),
     "external_rider": (str, "", "an external rider_torque 'add's to the built-in rider or 'replace's it", None, None),
     "wait_for_rider": (bool, "", "lockstep: also wait for a rider_torque stamped t_k (deterministic external rider)", None, None),
+    "rider_sources": (str, "", "comma-separated patterns of the RiderTorque 'source' values accepted "
+                      "(fnmatch, e.g. 'profile:*'), '' = no external rider", None, None),
+    "command_token": (int, "-", "the WheelTorque token the plant obeys; scripts/graph.py draws one per run",
+                      0, 2 ** 63 - 1),
+    "fall_angle": (float, "rad", "frame or rider pitch beyond this ends the run: fell", 0.05, 1.57),
+    "stall_timeout": (float, "s", "lockstep: no accepted wheel torque for this wall time ends the run "
+                      "in the safe state (motor off): stalled", 0.05, 3600.0),
+    "result_json": (str, "", "file the plant writes its verdict, counters and deadlines to at exit, '' = none",
+                    None, None),
+    "wait_readers": (str, "", "'/clock:N,diagnostics:M': matched readers these outputs need, besides "
+                     "start_subscribers of state, before t = 0 is published (output_gate), '' = none", None, None),
 }
 
 CHOICES = {"model": ("full", "simplified"), "mode": ("lockstep", "realtime"),
@@ -110,6 +121,12 @@ class PlantConfig:
     rider_stop_hold: float
     external_rider: str
     wait_for_rider: bool
+    rider_sources: str
+    command_token: int
+    fall_angle: float
+    stall_timeout: float
+    result_json: str
+    wait_readers: str
 
     @classmethod
     def from_values(cls, values: dict) -> "PlantConfig":

@@ -6,23 +6,24 @@ command with another stamp is stale (a duplicate) or early and is not used for p
 """
 from __future__ import annotations
 
+import fnmatch
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from .config import PlantConfig
 from .params import ParameterError
 from .rider import PosturalRider
 from .simulation import Simulator, initial_state
+from .verdict import CommandCounts
 
 NS = 1_000_000_000
 
 
 @dataclass
 class InputCounters:
-    rejected_wheel: int = 0      # NaN/Inf or out-of-range wheel torque commands
-    rejected_rider: int = 0      # NaN/Inf or out-of-range rider torques
-    stale_wheel: int = 0         # lockstep: commands stamped for another period
-    wheel_timeouts: int = 0      # periods run with the wheel torque dropped to 0
+    wheel: CommandCounts = field(default_factory=CommandCounts)   # wheel_torque, by reason
+    rider: CommandCounts = field(default_factory=CommandCounts)   # rider_torque, by reason
+    wheel_timeouts: int = 0      # realtime: periods run with the wheel torque dropped to 0
     rider_timeouts: int = 0      # periods in which the rider input fell back to 0
 
 
@@ -44,6 +45,8 @@ class PlantLoop:
         self.wheel_torque = 0.0          # last valid command (realtime hold)
         self.rider = (0.0, 0.0)          # last valid external (tau_human, tau_pedal)
         self._rider_stamp_ns = None
+        self.last_wheel_stamp_ns = None  # stamp of the last accepted wheel torque [ns]
+        self.rider_sources = tuple(p.strip() for p in cfg.rider_sources.split(",") if p.strip())
         self.builtin_rider = (PosturalRider(self.params.rider, cfg.postural_params())
                               if cfg.rider_model == "postural" and cfg.model == "full" else None)
 
@@ -56,31 +59,49 @@ class PlantLoop:
     def done(self) -> bool:
         return self.cfg.duration > 0.0 and self.stamp_ns >= round(self.cfg.duration * NS)
 
-    def valid_wheel(self, torque: float) -> bool:
-        ok = math.isfinite(torque) and abs(torque) <= self.cfg.max_wheel_torque
-        if not ok:
-            self.counters.rejected_wheel += 1
-        return ok
+    def judge_wheel(self, token: int, stamp_ns: int, torque: float, lockstep: bool):
+        """None when this wheel command is accepted, else why not (counted): 'foreign' (not
+        the run's command_token), 'stale', 'future', 'non_finite' or 'out_of_range'.
 
-    def offer_rider(self, stamp_ns: int, torque: float, pedal: float) -> bool:
-        """Store a rider input; False (and counted) when NaN/Inf or out of range."""
+        Lockstep takes only the stamp t_k of the waiting state. Realtime takes t_k or a late
+        answer to an earlier state, never one older than the command in use (stale) nor one
+        for a state not yet published (future)."""
+        reason = None
+        if token != self.cfg.command_token:
+            reason = "foreign"
+        elif stamp_ns > self.stamp_ns:
+            reason = "future"
+        elif (stamp_ns < self.stamp_ns if lockstep else False) or (
+                self.last_wheel_stamp_ns is not None and stamp_ns <= self.last_wheel_stamp_ns):
+            reason = "stale"            # older than t_k, or a duplicate of the command in use
+        elif not math.isfinite(torque):
+            reason = "non_finite"
+        elif abs(torque) > self.cfg.max_wheel_torque:
+            reason = "out_of_range"
+        if reason is None:
+            self.counters.wheel.accepted += 1
+            self.last_wheel_stamp_ns = stamp_ns
+        else:
+            self.counters.wheel.reject(reason)
+        return reason
+
+    def offer_rider(self, stamp_ns: int, torque: float, pedal: float, source: str):
+        """Store a rider input from a declared source (``rider_sources`` patterns); None when
+        accepted, else the reason it was not (counted)."""
         lim = self.cfg.max_rider_torque
-        if not (math.isfinite(torque) and math.isfinite(pedal) and abs(torque) <= lim
-                and abs(pedal) <= lim):
-            self.counters.rejected_rider += 1
-            return False
-        self.rider = (torque, pedal)
-        self._rider_stamp_ns = stamp_ns
-        return True
-
-    def classify_stamp(self, stamp_ns: int) -> str:
-        """'current', 'stale' (older than t_k) or 'early' (newer) for a lockstep command."""
-        if stamp_ns == self.stamp_ns:
-            return "current"
-        if stamp_ns < self.stamp_ns:
-            self.counters.stale_wheel += 1
-            return "stale"
-        return "early"
+        if not any(fnmatch.fnmatchcase(source, pattern) for pattern in self.rider_sources):
+            reason = "foreign"
+        elif not (math.isfinite(torque) and math.isfinite(pedal)):
+            reason = "non_finite"
+        elif abs(torque) > lim or abs(pedal) > lim:
+            reason = "out_of_range"
+        else:
+            self.counters.rider.accepted += 1
+            self.rider = (torque, pedal)
+            self._rider_stamp_ns = stamp_ns
+            return None
+        self.counters.rider.reject(reason)
+        return reason
 
     @property
     def rider_stamp_ns(self):

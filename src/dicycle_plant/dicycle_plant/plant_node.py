@@ -6,6 +6,8 @@ Publishes   state (dicycle_msgs/PlantState), /clock (rosgraph_msgs/Clock),
 """
 from __future__ import annotations
 
+import json
+import math
 import sys
 import time
 from collections import OrderedDict, deque
@@ -25,10 +27,12 @@ from rosgraph_msgs.msg import Clock
 from .config import PARAMETERS, PlantConfig
 from .executors import spin
 from .loop import NS, PlantLoop
+from .output_gate import OutputGate, parse_wait_readers
 from .params import ParameterError
 from .ros_params import declare_from_table, package_defaults, refuse_live_changes
 from .simulation import SimulationError
 from .summary import StateCsvWriter
+from .verdict import ACTIVE_STATES, SAFE_STATES, Deadlines, Verdict, fall_reason, state_name
 
 
 # Latencies count from t = 1 s: before it the estimator and the controller wait for their first
@@ -57,26 +61,33 @@ class PlantNode(Node):
         self.state_pub = self.create_publisher(PlantState, "state", reliable)
         self.clock_pub = self.create_publisher(Clock, "/clock", reliable)
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_subscription(WheelTorque, "wheel_torque", self._on_wheel_torque, reliable)
+        self.wheel_sub = self.create_subscription(WheelTorque, "wheel_torque", self._on_wheel_torque, reliable)
         self.create_subscription(RiderTorque, "rider_torque", self._on_rider_torque, reliable)
 
         self.csv = StateCsvWriter(self.cfg.record_csv) if self.cfg.record_csv else None
         self.lockstep = self.cfg.mode == "lockstep"
         self._last_wheel_wall = None
         self._last_publish_wall = time.monotonic()
+        self._state_since = time.monotonic()   # wall time of the current state's first publish
         self._wall_start = time.monotonic()
-        self.failed = None
+        self.failed = None                     # internal error (the simulator refused a state)
+        self.verdict = None                    # how the run ended (verdict.Verdict)
+        self.last_controller_state = None      # controller_state of the last accepted command
+        self.was_active = False                # a command came from BALANCING or PUSHBACK
         self._published_wall = OrderedDict()    # stamp_ns -> wall time of its first publish
         self.latencies = deque(maxlen=100_000)  # state publish -> wheel torque of that stamp [s], t >= 1 s
-        self.started = False
+        self.deadlines = Deadlines()            # realtime: periods on their own torque, late, missed
+        self.started = False                    # t = 0 published (the start gate opened)
+        self.loop_ready = False                 # the loop answered the t = 0 state
         self._period_one_wall = None       # wall time [s] of the first state after t = 0
         self._final_state_wall = None      # wall time [s] of the latest state published
         self._pending_wheel = None
+        self.outputs_gate = OutputGate(self, parse_wait_readers(self.cfg.wait_readers, ("/clock", "diagnostics")),
+                                       {"/clock": self.clock_pub, "diagnostics": self.diag_pub}, lambda: None)
         self._start_timer = self.create_timer(0.01, self._start_when_matched)
-        if self.lockstep:
-            self.create_timer(self.cfg.resend_period, self._resend_if_waiting)
-        else:
-            self.create_timer(self.cfg.control_period, self._realtime_tick)
+        self.create_timer(self.cfg.resend_period, self._resend_if_waiting)
+        self.create_timer(0.05, self._check_stall)
+        self._tick_timer = None                 # realtime: created once the loop answered t = 0
         self.create_timer(1.0, self._publish_diagnostics)
         self._start_when_matched()
         self.get_logger().info(
@@ -85,40 +96,64 @@ class PlantNode(Node):
 
     @property
     def done(self) -> bool:
-        return self.loop.done or self.failed is not None
+        return self.verdict is not None or self.failed is not None
 
+    def _end(self, kind: str, detail: str = "") -> None:
+        """The run is over: record the verdict once."""
+        if self.verdict is not None:
+            return
+        self.verdict = Verdict(kind, self.loop.stamp_ns / NS, detail)
+        if kind != "balanced":
+            self.get_logger().error(f"verdict: {self.verdict.line}")
+
+    def stop_taking_commands(self) -> None:
+        """Destroy the wheel_torque subscription once the executor let go of it: the controller
+        then sees its command unmatched and knows the run ended (not its estimator)."""
+        if self.wheel_sub is not None:
+            self.destroy_subscription(self.wheel_sub)
+            self.wheel_sub = None
 
     # ---- inputs ---------------------------------------------------------------------------
     def _on_wheel_torque(self, msg: WheelTorque):
         if self.done or not self.started:
             return
-        sent = self._published_wall.pop(from_time(msg.header.stamp), None)
-        if sent is not None and from_time(msg.header.stamp) >= LATENCY_FROM_NS:
-            self.latencies.append(time.monotonic() - sent)
-        valid = self.loop.valid_wheel(msg.torque)
-        if not valid:
+        now = time.monotonic()
+        stamp = from_time(msg.header.stamp)
+        reason = self.loop.judge_wheel(msg.token, stamp, msg.torque, lockstep=self.lockstep or not self.loop_ready)
+        if reason is not None:
             self.get_logger().warn(
-                f"rejected wheel torque {msg.torque!r} N·m (NaN/Inf or |tau| > "
-                f"{self.cfg.max_wheel_torque} N·m); {self.loop.counters.rejected_wheel} so far",
-                throttle_duration_sec=1.0)
+                f"refused wheel torque {msg.torque!r} N·m stamped {stamp / NS:.3f} s: {reason}; "
+                f"{self.loop.counters.wheel.rejected}", throttle_duration_sec=1.0)
             self._publish_diagnostics()
+            # the commander's own bad value for this period means motor off (lockstep stays deterministic)
+            if not (self.lockstep and reason in ("non_finite", "out_of_range") and stamp == self.loop.stamp_ns):
+                return
+        else:
+            self.last_controller_state = msg.controller_state
+            self.was_active = self.was_active or msg.controller_state in ACTIVE_STATES
+        sent = self._published_wall.pop(stamp, None)
+        if sent is not None and stamp >= LATENCY_FROM_NS:
+            self.latencies.append(now - sent)
+        if sent is not None and not self.lockstep and stamp == self.loop.stamp_ns:
+            self.deadlines.latencies.append(now - sent)
         if not self.lockstep:
-            if valid:
-                self.loop.wheel_torque = msg.torque
-                self._last_wheel_wall = time.monotonic()
+            self.loop.wheel_torque = msg.torque
+            self._last_wheel_wall = now
+            if not self.loop_ready:
+                self._start_realtime()
+            elif stamp < self.loop.stamp_ns:
+                self.deadlines.arrived_late(stamp, now)
             return
-        if self.loop.classify_stamp(from_time(msg.header.stamp)) != "current":
-            return
-        # a rejected command for this period counts as motor off, so the run stays deterministic
-        self._pending_wheel = msg.torque if valid else 0.0
+        self._pending_wheel = msg.torque if reason is None else 0.0
         self._try_advance()
 
     def _on_rider_torque(self, msg: RiderTorque):
         stamp = from_time(msg.header.stamp) if self.cfg.wait_for_rider else self.loop.stamp_ns
-        if not self.loop.offer_rider(stamp, msg.torque, msg.pedal_torque):
+        reason = self.loop.offer_rider(stamp, msg.torque, msg.pedal_torque, msg.source)
+        if reason is not None:
             self.get_logger().warn(
-                f"rejected rider torque {msg.torque!r}/{msg.pedal_torque!r} N·m from "
-                f"'{msg.source}'; {self.loop.counters.rejected_rider} so far",
+                f"refused rider torque {msg.torque!r}/{msg.pedal_torque!r} N·m from '{msg.source}': {reason} "
+                f"(rider_sources = {self.cfg.rider_sources!r}); {self.loop.counters.rider.rejected}",
                 throttle_duration_sec=1.0)
             self._publish_diagnostics()
         elif self.lockstep and self.cfg.wait_for_rider:
@@ -132,6 +167,7 @@ class PlantNode(Node):
         if self.cfg.wait_for_rider and self.loop.rider_stamp_ns != self.loop.stamp_ns:
             return
         torque, self._pending_wheel = self._pending_wheel, None
+        self.loop_ready = True
         self._advance(torque)
 
     # ---- stepping -------------------------------------------------------------------------
@@ -143,39 +179,71 @@ class PlantNode(Node):
             self.get_logger().error(f"simulation stopped: {err}")
             return
         self._publish_state()
+        fall = fall_reason(self.loop.sim.outputs(), self.loop.params, self.cfg.fall_angle)
+        if fall:
+            self._end("fell", fall)
+        elif self.loop.done:
+            if self.last_controller_state in SAFE_STATES or (
+                    self.was_active and self.last_controller_state not in ACTIVE_STATES):
+                self._end("safe-stopped", f"the controller balanced, then its last command came from state "
+                                          f"{state_name(self.last_controller_state)}")
+            else:
+                self._end("balanced", f"{self.cfg.duration:g} s simulated, no fall")
+
+    def _start_realtime(self):
+        self.loop_ready = True
+        self._tick_timer = self.create_timer(self.cfg.control_period, self._realtime_tick)
+        self.get_logger().info("realtime: the loop answered t = 0; the wall clock runs from now")
 
     def _realtime_tick(self):
-        if self.done or not self.started:
+        if self.done:
             return
-        fresh = (self._last_wheel_wall is not None
-                 and time.monotonic() - self._last_wheel_wall <= self.cfg.input_timeout)
+        now = time.monotonic()
+        fresh = self._last_wheel_wall is not None and now - self._last_wheel_wall <= self.cfg.input_timeout
         if not fresh and self._last_wheel_wall is not None:
             self.loop.counters.wheel_timeouts += 1
             self._last_wheel_wall = None
             self.get_logger().warn("wheel torque timed out: holding 0 N·m", throttle_duration_sec=1.0)
+        self.deadlines.ran(self.loop.stamp_ns, self.loop.last_wheel_stamp_ns == self.loop.stamp_ns, now)
         self._advance(self.loop.wheel_torque if fresh else 0.0)
+
+    def _check_stall(self):
+        """No configuration can hang the run: the t = 0 state unanswered for start_timeout, or
+        (lockstep) a later state unanswered for stall_timeout, ends it with the motor off."""
+        if self.done or not self.started:
+            return
+        waited = time.monotonic() - self._state_since
+        if not self.loop_ready and waited > self.cfg.start_timeout:
+            self._end("stalled", f"no accepted wheel torque answered t = 0 within start_timeout = "
+                                 f"{self.cfg.start_timeout:g} s; motor off")
+        elif self.lockstep and self.loop_ready and waited > self.cfg.stall_timeout:
+            self._end("stalled", f"no accepted wheel torque for t = {self.loop.stamp_ns / NS:.3f} s within "
+                                 f"stall_timeout = {self.cfg.stall_timeout:g} s; motor off")
 
     def _start_when_matched(self):
         """Publish t = 0 once `start_subscribers` readers are matched at the DDS level (the
         publisher's matched count, not graph discovery, which can run ahead of matching)."""
-        if self.started:
+        if self.started or self.done:
             return
         matched = self.state_pub.get_subscription_count()
-        if matched >= self.cfg.start_subscribers:
+        if matched >= self.cfg.start_subscribers and self.outputs_gate.ready():
             self.started = True
             self._start_timer.cancel()
             self._wall_start = time.monotonic()
+            self.get_logger().info(f"start gate open: {matched} readers of 'state' matched; publishing t = 0")
             self._publish_state()
         elif time.monotonic() - self._wall_start > self.cfg.start_timeout:
-            self.failed = (f"only {matched} of start_subscribers = {self.cfg.start_subscribers} "
-                           f"readers of 'state' matched within start_timeout = {self.cfg.start_timeout} s")
             self._start_timer.cancel()
-            self.get_logger().error(f"not started: {self.failed}")
+            self._end("stalled", f"{matched} of start_subscribers = {self.cfg.start_subscribers} readers of 'state' "
+                                 f"and {'all' if self.outputs_gate.ready() else 'not all'} of wait_readers = "
+                                 f"{self.cfg.wait_readers!r} matched within start_timeout = {self.cfg.start_timeout:g} s")
 
     def _resend_if_waiting(self):
-        if not self.started:
+        """Lockstep, and realtime until the loop answered t = 0: re-send the waiting state, so a
+        sample lost on the way round (or a late joiner) cannot stall the run."""
+        if not self.started or self.done or (self.loop_ready and not self.lockstep):
             return
-        if not self.done and time.monotonic() - self._last_publish_wall >= self.cfg.resend_period:
+        if time.monotonic() - self._last_publish_wall >= self.cfg.resend_period:
             self._publish_state()
 
     # ---- outputs --------------------------------------------------------------------------
@@ -189,6 +257,7 @@ class PlantNode(Node):
         self._last_publish_wall = time.monotonic()
         if self.loop.stamp_ns not in self._published_wall:
             self._published_wall[self.loop.stamp_ns] = self._last_publish_wall
+            self._state_since = self._last_publish_wall
             while len(self._published_wall) > 1000:
                 self._published_wall.popitem(last=False)
         # the state first: it starts the control loop's critical path (clock readers are not on it)
@@ -211,7 +280,8 @@ class PlantNode(Node):
         sim = self.loop.stamp_ns / NS
         wall = (self._final_state_wall or time.monotonic()) - self._wall_start
         return (f"plant finished at t = {sim:.3f} s: simulated {sim:.3f} s in {wall:.3f} s wall since t = 0 "
-                f"(real-time factor {sim / wall:.2f}); {self.loop_rate_summary()}; {self.latency_summary()}")
+                f"(real-time factor {sim / wall if wall else math.nan:.2f}); {self.loop_rate_summary()}; "
+                f"{self.latency_summary()}")
 
     def loop_rate_summary(self) -> str:
         """Periods per wall second after the first (whose wall time includes every node's start-up)."""
@@ -221,33 +291,75 @@ class PlantNode(Node):
         return f"steady loop rate {(self.loop.k - 1) / span:.1f} periods/s over periods 1-{self.loop.k}"
 
     def latency_summary(self) -> str:
-        """Median and p99 [ms] of state publish -> wheel torque arrival for the same stamp, t >= 1 s."""
+        """Lockstep: median and p99 [ms] of state publish -> wheel torque of the same stamp from
+        t = 1 s. Realtime: the deadline account (docs/verdicts.md)."""
+        if not self.lockstep:
+            d = self.deadlines.summary()
+            lat = d["latency"]
+            figures = (f"median {lat['median_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms, max {lat['max_ms']:.3f} ms"
+                       if lat["median_ms"] is not None else "none on time")
+            late = (f" (late by median {d['lateness']['median_ms']:.1f} ms, max {d['lateness']['max_ms']:.1f} ms)"
+                    if d["late"] else "")
+            return (f"deadlines: {d['on_time']} of {d['periods']} periods on their own torque, {d['late']} late"
+                    f"{late}, {d['missed']} missed; on-time latency {figures}")
         if not self.latencies:
             return "no torque answered a state from t = 1 s on"
         lat = np.asarray(self.latencies) * 1e3
         return (f"state -> torque latency over {lat.size} periods from t = 1 s: median {np.median(lat):.3f} ms, "
                 f"p99 {np.percentile(lat, 99):.3f} ms, max {lat.max():.3f} ms")
 
+    def result(self) -> dict:
+        """Everything summary.json reports about the plant's run (SI units, times in ms where named)."""
+        c = self.loop.counters
+        verdict = self.verdict or Verdict("stalled", self.loop.stamp_ns / NS, self.failed or "not finished")
+        out = {"verdict": verdict.kind, "verdict_line": verdict.line, "exit_code": 1 if self.failed else verdict.exit_code,
+               "t_end_s": self.loop.stamp_ns / NS, "periods": self.loop.k, "mode": self.cfg.mode,
+               "wheel_commands": {"accepted": c.wheel.accepted, "rejected": dict(c.wheel.rejected)},
+               "rider_commands": {"accepted": c.rider.accepted, "rejected": dict(c.rider.rejected)},
+               "wheel_torque_timeouts": c.wheel_timeouts, "rider_torque_timeouts": c.rider_timeouts,
+               "last_controller_state": self.last_controller_state, "internal_error": self.failed}
+        if self.lockstep:
+            lat = sorted(x * 1e3 for x in self.latencies)
+            out["deadlines"] = {"periods": self.loop.k, "on_time": self.loop.k, "late": 0, "missed": 0,
+                                "latency": {"median_ms": float(np.median(lat)) if lat else None,
+                                            "p99_ms": float(np.percentile(lat, 99)) if lat else None,
+                                            "max_ms": lat[-1] if lat else None}, "lateness": None}
+        else:
+            out["deadlines"] = self.deadlines.summary()
+        return out
+
+    def write_result(self) -> None:
+        if self.cfg.result_json:
+            with open(self.cfg.result_json, "w", encoding="utf-8") as fh:
+                json.dump(self.result(), fh, indent=2)
+
     def _publish_diagnostics(self):
         c = self.loop.counters
         wall = time.monotonic() - self._wall_start
         sim_t = self.loop.stamp_ns / NS
         level = DiagnosticStatus.OK
-        if c.rejected_wheel or c.rejected_rider:
+        if c.wheel.total_rejected or c.rider.total_rejected or (self.deadlines.periods > self.deadlines.on_time):
             level = DiagnosticStatus.WARN
-        if self.failed:
+        if self.failed or (self.verdict is not None and self.verdict.kind != "balanced"):
             level = DiagnosticStatus.ERROR
+        d = self.deadlines.summary() if not self.lockstep else None
+        pairs = [("sim_time_s", f"{sim_t:.3f}"), ("real_time_factor", f"{sim_t / wall:.3f}" if wall else "nan"),
+                 ("verdict", self.verdict.line if self.verdict else "running"),
+                 ("accepted_wheel_torque", c.wheel.accepted), ("accepted_rider_torque", c.rider.accepted)]
+        pairs += [(f"rejected_wheel_torque_{k}", v) for k, v in c.wheel.rejected.items()]
+        pairs += [(f"rejected_rider_torque_{k}", v) for k, v in c.rider.rejected.items()]
+        pairs += [("wheel_torque_timeouts", c.wheel_timeouts), ("rider_torque_timeouts", c.rider_timeouts),
+                  ("torque_latency_median_ms", f"{np.median(self.latencies) * 1e3:.3f}" if self.latencies else "nan"),
+                  ("torque_latency_p99_ms",
+                   f"{np.percentile(self.latencies, 99) * 1e3:.3f}" if self.latencies else "nan")]
+        if d:
+            pairs += [("periods", d["periods"]), ("periods_on_time", d["on_time"]), ("periods_late", d["late"]),
+                      ("periods_missed", d["missed"]),
+                      ("lateness_max_ms", f"{d['lateness']['max_ms']:.3f}" if d["late"] else "nan")]
         status = DiagnosticStatus(
             level=level, name="dicycle plant", hardware_id=self.get_fully_qualified_name(),
-            message=self.failed or "running",
-            values=[KeyValue(key=k, value=str(v)) for k, v in (
-                ("sim_time_s", f"{sim_t:.3f}"), ("real_time_factor", f"{sim_t / wall:.3f}" if wall else "nan"),
-                ("rejected_wheel_torque", c.rejected_wheel), ("rejected_rider_torque", c.rejected_rider),
-                ("stale_wheel_torque", c.stale_wheel), ("wheel_torque_timeouts", c.wheel_timeouts),
-                ("rider_torque_timeouts", c.rider_timeouts),
-                ("torque_latency_median_ms", f"{np.median(self.latencies) * 1e3:.3f}" if self.latencies else "nan"),
-                ("torque_latency_p99_ms",
-                 f"{np.percentile(self.latencies, 99) * 1e3:.3f}" if self.latencies else "nan"))])
+            message=self.failed or (self.verdict.line if self.verdict else "running"),
+            values=[KeyValue(key=k, value=str(v)) for k, v in pairs])
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = to_time(self.loop.stamp_ns)
         self.diag_pub.publish(arr)
@@ -260,12 +372,15 @@ def main(args=None):
     try:
         node = PlantNode()
         spin(node, until=lambda: node.done)
-        if node.failed:
-            code = 1
-        else:
-            node._publish_diagnostics()
+        node.stop_taking_commands()
+        node._publish_diagnostics()
+        if not node.failed:
             node.flush_outputs()
             node.get_logger().info(node.finish_summary())
+        result = node.result()
+        node.write_result()
+        node.get_logger().info(f"verdict: {result['verdict_line']} (exit code {result['exit_code']})")
+        code = result["exit_code"]
     except ParameterError as err:
         print(f"plant: bad parameter: {err}", file=sys.stderr)
         code = 2

@@ -5,17 +5,42 @@ Defaults come only from the package's YAML file (``share/<pkg>/config/<file>``, 
 """
 from __future__ import annotations
 
+import difflib
+
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 
+from rclpy.parameter import Parameter
+
 from .defaults import package_defaults  # noqa: F401  (the nodes import it from here)
 from .params import ParameterError
 
+ALWAYS_KNOWN = ("use_sim_time",)
+
+
+def close_match_hint(name: str, known) -> str:
+    match = difflib.get_close_matches(name, list(known), n=1)
+    return f" (did you mean {match[0]!r}?)" if match else ""
+
+
+def check_overrides(node, table: dict) -> None:
+    """Refuse a parameter given for this node (-p, --params-file) that it does not declare,
+    naming the close match; pass an integer given for a float parameter on as a float."""
+    overrides = getattr(node, "_parameter_overrides", {})
+    for name in sorted(set(overrides) - set(table) - set(ALWAYS_KNOWN)):
+        raise ParameterError(f"unknown parameter {name!r} for node {node.get_name()!r}"
+                             f"{close_match_hint(name, table)}; known: {', '.join(sorted(table))}")
+    for name, param in list(overrides.items()):
+        if name in table and table[name][0] is float and param.type_ == Parameter.Type.INTEGER:
+            overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(param.value))
+
 
 def declare_from_table(node, table: dict, defaults: dict) -> dict:
-    """Declare every parameter of `table` on `node`; return {name: value}."""
+    """Declare every parameter of `table` on `node`; return {name: value}. Unknown names are
+    refused (check_overrides) before anything is declared."""
+    check_overrides(node, table)
     values = {}
     for name, (typ, unit, desc, low, high) in table.items():
         unit_txt = f" [{unit}]" if unit else ""

@@ -5,6 +5,7 @@ import csv
 import math
 import sys
 
+SETTLE_BAND_DEG = 0.5   # settling_time_s: the last time |pitch| left this band [deg]
 CSV_FIELDS = ("t", "x", "x_dot", "pitch", "pitch_rate", "rider_angle", "phi_dot",
               "ground_height", "wheel_torque", "energy")
 
@@ -34,7 +35,7 @@ class StateCsvWriter:
             self._file = None
 
 
-def summarize(path: str, settle_band: float = math.radians(0.5)) -> dict:
+def summarize(path: str, settle_band: float = math.radians(SETTLE_BAND_DEG)) -> dict:
     """Key figures of a run: duration, peak |pitch|, settling time into +-settle_band [rad]."""
     with open(path, newline="", encoding="utf-8") as fh:
         rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]

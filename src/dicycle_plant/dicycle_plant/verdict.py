@@ -1,0 +1,142 @@
+"""How a run ends, free of ROS: fall detection, verdicts, exit codes, deadline accounting.
+
+Every run of the plant ends with exactly one verdict, an exit code and one line a person reads:
+
+    balanced        0   the duration was simulated, nothing fell, the controller ended balancing
+    fell            3   frame or rider beyond ``fall_angle``, or a body point below the ground
+    safe-stopped    4   the controller's last command came from SAFE_STOP or FALLEN, or from OFF
+                        or STANDBY after it had been balancing (a commander that reports no
+                        state, e.g. a test driver, is judged by the physics alone)
+    stalled         5   no accepted wheel torque for ``stall_timeout`` (lockstep), or the loop
+                        never answered t = 0 within ``start_timeout``
+    node died       6   (the launcher's) a required node exited or failed to start
+
+Exit code 1 is an internal error (the simulator refused a state), 2 bad parameters, 130 a signal.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+EXIT_CODES = {"balanced": 0, "fell": 3, "safe-stopped": 4, "stalled": 5, "node died": 6}
+STATE_NAMES = ("OFF", "STANDBY", "BALANCING", "PUSHBACK", "SAFE_STOP", "FALLEN")   # ControllerStatus
+ACTIVE_STATES = (2, 3)        # BALANCING, PUSHBACK
+SAFE_STATES = (4, 5)          # SAFE_STOP, FALLEN
+REJECT_REASONS = ("foreign", "stale", "future", "non_finite", "out_of_range")
+
+
+def state_name(state: int) -> str:
+    return STATE_NAMES[state] if 0 <= state < len(STATE_NAMES) else f"state {state}"
+
+
+@dataclass(frozen=True)
+class Verdict:
+    kind: str                  # a key of EXIT_CODES
+    t: float                   # sim time at which the run ended [s]
+    detail: str = ""
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES[self.kind]
+
+    @property
+    def line(self) -> str:
+        head = {"fell": f"fell at t = {self.t:.3f} s", "stalled": f"stalled at t = {self.t:.3f} s",
+                "safe-stopped": f"safe-stopped (run ended at t = {self.t:.3f} s)",
+                "balanced": f"balanced (t = {self.t:.3f} s)"}.get(self.kind, self.kind)
+        return f"{head}: {self.detail}" if self.detail else head
+
+
+def body_points(outputs: dict, params) -> dict:
+    """Heights above the flat datum [m] of the points that can touch the ground first: the
+    frame's seat hinge and, in the full model, the rider's COM (simplified: the pendulum COM)."""
+    z, pitch = outputs["z"], outputs["pitch"]
+    if hasattr(params, "vehicle"):
+        seat = z + params.vehicle.seat_height * math.cos(pitch)
+        rider = seat + params.rider.com_distance * math.cos(outputs["rider_pitch"])
+        return {"seat hinge": seat, "rider COM": rider}
+    return {"pendulum COM": z + params.pendulum.com_height * math.cos(pitch)}
+
+
+def fall_reason(outputs: dict, params, fall_angle: float):
+    """Why this state is a fall, or None: |frame pitch| or |rider pitch| beyond fall_angle [rad],
+    or a body point below the ground under the wheel."""
+    if not abs(outputs["pitch"]) <= fall_angle:       # NaN counts as a fall
+        return f"frame pitch {outputs['pitch']:.3f} rad beyond fall_angle +-{fall_angle} rad"
+    if hasattr(params, "vehicle") and not abs(outputs["rider_pitch"]) <= fall_angle:
+        return f"rider pitch {outputs['rider_pitch']:.3f} rad beyond fall_angle +-{fall_angle} rad"
+    ground = outputs["ground_height"]
+    for name, height in body_points(outputs, params).items():
+        if height < ground:
+            return f"{name} {height:.3f} m below the ground ({ground:.3f} m)"
+    return None
+
+
+@dataclass
+class CommandCounts:
+    """Commands the plant refused, by reason (see REJECT_REASONS), and accepted ones."""
+
+    accepted: int = 0
+    rejected: dict = field(default_factory=lambda: dict.fromkeys(REJECT_REASONS, 0))
+
+    def reject(self, reason: str) -> None:
+        self.rejected[reason] += 1
+
+    @property
+    def total_rejected(self) -> int:
+        return sum(self.rejected.values())
+
+
+@dataclass
+class Deadlines:
+    """Realtime: did period k run on the torque answering its own state t_k?
+
+    A torque stamped t_k that arrives before the tick integrating period k is on time (its
+    latency: state publish -> arrival); one that arrives later is late (by arrival minus that
+    tick); one that never arrives is missed."""
+
+    periods: int = 0
+    on_time: int = 0
+    latencies: list = field(default_factory=list)    # [s], on-time torques
+    lateness: list = field(default_factory=list)     # [s], late torques
+    _waiting: dict = field(default_factory=dict)     # stamp_ns -> wall time of its tick
+
+    def ran(self, stamp_ns: int, own_torque: bool, wall: float) -> None:
+        self.periods += 1
+        if own_torque:
+            self.on_time += 1
+        else:
+            self._waiting[stamp_ns] = wall
+            while len(self._waiting) > 1000:
+                self._waiting.pop(next(iter(self._waiting)))
+
+    def arrived_late(self, stamp_ns: int, wall: float) -> None:
+        tick = self._waiting.pop(stamp_ns, None)
+        if tick is not None:
+            self.lateness.append(wall - tick)
+
+    @property
+    def late(self) -> int:
+        return len(self.lateness)
+
+    @property
+    def missed(self) -> int:
+        return self.periods - self.on_time - self.late
+
+    def summary(self) -> dict:
+        def stats(values):
+            if not values:
+                return {"median_ms": None, "p99_ms": None, "max_ms": None}
+            v = sorted(x * 1e3 for x in values)
+            return {"median_ms": _quantile(v, 0.5), "p99_ms": _quantile(v, 0.99), "max_ms": v[-1]}
+
+        return {"periods": self.periods, "on_time": self.on_time, "late": self.late, "missed": self.missed,
+                "latency": stats(self.latencies), "lateness": stats(self.lateness)}
+
+
+def _quantile(sorted_values, q):
+    """Linear-interpolation quantile of an ascending list (numpy's default method)."""
+    pos = (len(sorted_values) - 1) * q
+    lo = math.floor(pos)
+    hi = min(lo + 1, len(sorted_values) - 1)
+    return sorted_values[lo] + (sorted_values[hi] - sorted_values[lo]) * (pos - lo)

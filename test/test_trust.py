@@ -1,0 +1,351 @@
+"""Trustworthy runs over real DDS: every run ends with a verdict and its exit code, a dead node
+ends the run within 2 s, a killed launcher leaves no process, only the controller commands the
+wheels, typos are errors, realtime balances on a busy machine, bags hold every stamp."""
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import rclpy
+from dicycle_msgs.msg import PlantState, RiderTorque, WheelTorque
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from conftest import ROOT
+from ros_helpers import executable, node_process, spin_until
+
+from dicycle_analysis.bags import custom_data, read_messages
+
+GRAPH = os.path.join(ROOT, "scripts", "graph.py")
+QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+NS = 1_000_000_000
+
+
+@pytest.fixture(scope="module", autouse=True)
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+def graph(run_dir, *args, domain_offset=0):
+    """scripts/graph.py as a user runs it; a test that kills nodes runs in a domain of its own
+    (domain_offset), so the killed endpoints, remembered until their lease expires, meet no other run."""
+    env = dict(os.environ)
+    if domain_offset:
+        env["ROS_DOMAIN_ID"] = str(1 + (int(os.environ["ROS_DOMAIN_ID"]) - 1 + domain_offset) % 100)
+    return subprocess.Popen([sys.executable, GRAPH, "--run-dir", str(run_dir), "--state-csv", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            env=env)
+
+
+def finish(proc, timeout):
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGINT)
+        out, _ = proc.communicate(timeout=15)
+        pytest.fail(f"graph did not finish in {timeout} s:\n{out}")
+    return proc.returncode, out
+
+
+def run_graph(run_dir, *args, timeout=180):
+    return finish(graph(run_dir, *args), timeout)
+
+
+def summary(run_dir):
+    return json.loads((run_dir / "summary.json").read_text())
+
+
+def rows(run_dir):
+    with open(run_dir / "state.csv", newline="") as fh:
+        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+
+
+def wait_for(condition, timeout, what):
+    """Poll `condition` every 20 ms until it holds or `timeout` s [wall] passed."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.02)
+    pytest.fail(f"timed out after {timeout} s waiting for {what}")
+
+
+def state_rows(run_dir) -> int:
+    try:
+        with open(run_dir / "state.csv") as fh:
+            return sum(1 for _ in fh) - 1
+    except OSError:
+        return 0
+
+
+def alive(pid) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return "zombie" not in fh.read().lower()
+    except OSError:
+        return False
+
+
+def test_a_fall_ends_the_run_with_its_verdict_and_a_non_zero_exit_code(tmp_path):
+    code, out = run_graph(tmp_path, "--duration", "8", "-p", "controller.k3:=-5.0")
+    assert code == 3, out
+    s = summary(tmp_path)
+    assert s["verdict"] == "fell" and s["verdict_line"].startswith("fell at t = ")
+    assert f"[graph] verdict: {s['verdict_line']} (exit code 3)" in out
+    r = rows(tmp_path)
+    assert r[-1]["t"] < 8.0                                    # the run ended at the fall
+    assert abs(r[-1]["pitch"]) > 0.8 and all(abs(x["pitch"]) <= 0.8 for x in r[:-1])
+
+
+def test_a_normal_end_is_balanced_with_no_error_in_any_log(tmp_path):
+    code, out = run_graph(tmp_path, "--duration", "3", "--seed", "2")
+    assert code == 0, out
+    s = summary(tmp_path)
+    assert s["verdict"] == "balanced" and s["plant"]["wheel_commands"]["accepted"] == 300
+    assert s["state"]["settle_band_deg"] == 0.5 and s["state"]["samples"] == 301
+    for log in tmp_path.glob("*.log"):
+        assert "[ERROR]" not in log.read_text(), log.name
+
+
+@pytest.mark.parametrize("victim, domain_offset", [("controller", 31), ("estimator", 37), ("frame_imu", 41)])
+def test_a_killed_node_ends_a_lockstep_run_within_2_s_naming_it(tmp_path, victim, domain_offset):
+    proc = graph(tmp_path, "--duration", "120", domain_offset=domain_offset)
+    try:
+        wait_for(lambda: state_rows(tmp_path) > 200, 120, "200 periods")
+        pids = json.loads((tmp_path / "pids.json").read_text())
+        os.kill(pids[victim], signal.SIGKILL)
+        killed = time.monotonic()
+        proc.wait(timeout=30)
+        took = time.monotonic() - killed
+    finally:
+        code, out = finish(proc, 30)
+    assert code == 6, out
+    assert f"node {victim} died (killed by signal 9)" in out
+    assert took <= 2.0, took
+    assert summary(tmp_path)["verdict"] == "node died"
+    assert not [name for name, pid in pids.items() if alive(pid)]
+
+
+def test_a_refused_parameter_ends_the_graph_and_the_terminal_says_why(tmp_path):
+    code, out = run_graph(tmp_path, "--duration", "5", "-p", "estimator.filter:=foo", timeout=60)
+    assert code == 2, out
+    assert "node estimator refused its parameters" in out and "filter must be one of" in out
+    code, out = run_graph(tmp_path / "k1", "--duration", "5", "-p", "controller.k1:=1e12", timeout=60)
+    assert code == 2 and "k1 is outside" in out, out
+
+
+def test_typos_and_wrong_types_are_errors_and_integers_pass_for_floats(tmp_path):
+    code, out = run_graph(tmp_path / "a", "--duration", "1", "-p", "plant.frame_mas:=50.0", timeout=30)
+    assert code == 2 and "did you mean 'frame_mass'" in out, out
+    code, out = run_graph(tmp_path / "b", "--duration", "1", "-p", "plant.duration:=abc", timeout=30)
+    assert code == 2 and "plant.duration must be a float" in out, out
+    params = tmp_path / "p.yaml"
+    params.write_text("plantt:\n  ros__parameters:\n    rider: B\n")
+    code, out = run_graph(tmp_path / "c", "--params", str(params), "--duration", "1", timeout=30)
+    assert code == 2 and "did you mean 'plant'" in out, out
+    # a node started by hand refuses an unknown name too, and takes an integer for a float
+    bad = subprocess.run([executable("dicycle_plant", "plant"), "--ros-args", "-p", "frame_mas:=50.0"],
+                         capture_output=True, text=True, timeout=30)
+    assert bad.returncode == 2 and "did you mean 'frame_mass'" in bad.stderr, bad.stderr
+    code, out = run_graph(tmp_path / "d", "--duration", "1", "-p", "controller.k3:=40", timeout=120)
+    assert code == 0, out
+
+
+def test_a_sigkilled_launcher_leaves_no_node_process(tmp_path):
+    proc = graph(tmp_path, "--duration", "120", "--record", str(tmp_path / "bag"), domain_offset=43)
+    wait_for(lambda: state_rows(tmp_path) > 100, 120, "100 periods")
+    pids = json.loads((tmp_path / "pids.json").read_text())
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=10)
+    wait_for(lambda: not any(alive(p) for p in pids.values()), 10, "every node to die with the launcher")
+    # the recorder got SIGTERM, not SIGKILL: the bag was closed with what it had
+    wait_for(lambda: (tmp_path / "bag" / "metadata.yaml").exists(), 10, "the bag's metadata")
+    assert len([m for m in read_messages(tmp_path / "bag", ["/state"])]) >= 100
+
+
+class BusyLoops:
+    """Two busy processes (one per core) for the length of a with-block."""
+
+    def __enter__(self):
+        self.procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+        return self
+
+    def __exit__(self, *exc):
+        for p in self.procs:
+            p.kill()
+            p.wait()
+
+
+def test_realtime_default_run_powers_up_and_balances_on_a_busy_machine(tmp_path):
+    with BusyLoops():
+        code, out = run_graph(tmp_path, "--mode", "realtime", "--duration", "6")
+    assert code == 0, out
+    s = summary(tmp_path)
+    assert s["verdict"] == "balanced"
+    r = rows(tmp_path)
+    assert math.degrees(r[0]["pitch"]) == pytest.approx(5.0, abs=0.01)
+    assert max(abs(x["pitch"]) for x in r) <= math.radians(6.0)
+    assert "auto power-on: powered on" in (tmp_path / "controller.log").read_text()
+    d = s["plant"]["deadlines"]
+    assert d["periods"] == 600 and d["on_time"] + d["late"] + d["missed"] == 600
+    assert d["on_time"] >= 300 and d["latency"]["median_ms"] is not None
+
+
+class ForeignCommander(Node):
+    """Answers every state with its own wheel torque (token 0, not the run's)."""
+
+    def __init__(self, torque, name):
+        super().__init__(name)
+        self.torque, self.sent = torque, 0
+        self.pub = self.create_publisher(WheelTorque, "wheel_torque", QOS)
+        self.create_subscription(PlantState, "state", self.on_state, QOS)
+        self.latest = None
+        self.create_timer(0.005, self.send_latest)
+
+    def on_state(self, msg):
+        self.latest = msg.header
+        self.send_latest()
+
+    def send_latest(self):
+        if self.latest is not None:
+            out = WheelTorque(torque=self.torque)
+            out.header = self.latest
+            self.pub.publish(out)
+            self.sent += 1
+
+
+def test_a_foreign_300_nm_publisher_changes_nothing_in_realtime_and_is_counted(tmp_path):
+    node = ForeignCommander(300.0, "intruder_300")
+    try:
+        proc = graph(tmp_path, "--mode", "realtime", "--duration", "4")
+        assert spin_until(node, lambda: proc.poll() is not None, timeout=120)
+        code, out = finish(proc, 10)
+    finally:
+        node.destroy_node()
+    assert code == 0, out
+    assert node.sent > 100
+    rejected = summary(tmp_path)["plant"]["wheel_commands"]["rejected"]
+    assert rejected["foreign"] > 100
+    assert max(abs(x["wheel_torque"]) for x in rows(tmp_path)) < 150.0
+
+
+def test_a_foreign_nan_at_the_current_stamp_loses_to_the_controller_in_lockstep(tmp_path):
+    code, out = run_graph(tmp_path / "clean", "--duration", "3", "--seed", "5")
+    assert code == 0, out
+    node = ForeignCommander(math.nan, "intruder_nan")
+    try:
+        proc = graph(tmp_path / "attacked", "--duration", "3", "--seed", "5")
+        assert spin_until(node, lambda: proc.poll() is not None, timeout=120)
+        code, out = finish(proc, 10)
+    finally:
+        node.destroy_node()
+    assert code == 0, out
+    assert rows(tmp_path / "attacked") == rows(tmp_path / "clean")      # bit-identical
+    assert summary(tmp_path / "attacked")["plant"]["wheel_commands"]["rejected"]["foreign"] >= 300
+
+
+def test_the_lockstep_plant_stops_safely_when_its_commander_goes_silent(tmp_path):
+    class Answerer(Node):
+        def __init__(self):
+            super().__init__("answer_50")
+            self.answered = 0
+            self.pub = self.create_publisher(WheelTorque, "wheel_torque", QOS)
+            self.create_subscription(PlantState, "state", self.on_state, QOS)
+
+        def on_state(self, msg):
+            if self.answered < 50:
+                out = WheelTorque(torque=680.0 * msg.pitch + 80.0 * msg.pitch_rate)
+                out.header = msg.header
+                self.pub.publish(out)
+                self.answered += 1
+
+    result = tmp_path / "plant.json"
+    node = Answerer()
+    try:
+        with node_process("dicycle_plant", "plant", [("duration", 10.0), ("stall_timeout", 0.5),
+                                                     ("result_json", str(result))],
+                          log_path=tmp_path / "plant.log") as proc:
+            assert spin_until(node, lambda: proc.poll() is not None, timeout=60.0)
+    finally:
+        node.destroy_node()
+    assert proc.returncode == 5, (tmp_path / "plant.log").read_text()
+    r = json.loads(result.read_text())
+    assert r["verdict"] == "stalled" and r["t_end_s"] == pytest.approx(0.5)
+    assert "stall_timeout = 0.5 s" in r["verdict_line"]
+
+
+def test_rider_torque_is_taken_only_from_declared_sources(tmp_path):
+    class Rider(Node):
+        def __init__(self):
+            super().__init__("rider_sources_probe")
+            self.pub = self.create_publisher(RiderTorque, "rider_torque", QOS)
+
+    result = tmp_path / "plant.json"
+    node = Rider()
+    try:
+        # no commander: the realtime plant waits for an answer to t = 0, then stalls (exit 5)
+        with node_process("dicycle_plant", "plant", [("mode", "realtime"), ("start_timeout", 2.0),
+                                                     ("rider_sources", "mine:*"), ("result_json", str(result))],
+                          log_path=tmp_path / "plant.log") as proc:
+            assert spin_until(node, lambda: node.pub.get_subscription_count() > 0, timeout=30.0)
+            for source in ["intruder"] * 5 + ["mine:test"] * 3:
+                node.pub.publish(RiderTorque(torque=5.0, source=source))
+            assert spin_until(node, lambda: proc.poll() is not None, timeout=60.0)
+    finally:
+        node.destroy_node()
+    assert proc.returncode == 5
+    r = json.loads(result.read_text())
+    assert r["verdict"] == "stalled" and "answered t = 0" in r["verdict_line"]
+    assert r["rider_commands"]["rejected"]["foreign"] == 5 and r["rider_commands"]["accepted"] == 3
+
+
+def sockets_of(pids):
+    """(protocol, local address) of every inet socket the processes hold, from ss."""
+    out = subprocess.run(["ss", "-H", "-uatnp"], capture_output=True, text=True, timeout=10).stdout
+    found = []
+    for line in out.splitlines():
+        if any(f"pid={p}," in line for p in pids):
+            parts = line.split()
+            found.append((parts[0], parts[4]))
+    return found
+
+
+def test_no_node_binds_a_socket_beyond_loopback(tmp_path):
+    proc = graph(tmp_path, "--duration", "120", "--record", str(tmp_path / "bag"))
+    try:
+        wait_for(lambda: state_rows(tmp_path) > 100, 120, "100 periods")
+        pids = json.loads((tmp_path / "pids.json").read_text()).values()
+        found = sockets_of(pids)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        finish(proc, 30)
+    assert len(found) >= 2 * len(pids), found
+    beyond = [s for s in found if not s[1].startswith("127.")]
+    assert not beyond, beyond
+
+
+TOPICS = ("/state", "/clock", "/imu/data_raw", "/rider/imu/data_raw", "/wheel_encoder", "/tilt", "/imu/data",
+          "/wheel_torque", "/controller_status")
+
+
+def test_five_consecutive_lockstep_bags_hold_every_stamp_of_every_topic_from_t_0(tmp_path):
+    want = set(range(0, 101 * 10_000_000, 10_000_000))
+    for k in range(5):
+        run = tmp_path / f"run{k}"
+        code, out = run_graph(run, "--duration", "1", "--seed", str(k), "--record", str(run / "bag"))
+        assert code == 0, out
+        stamps = {}
+        for m in read_messages(run / "bag"):
+            stamps.setdefault(m.topic, set()).add(m.stamp_ns)
+        for topic in TOPICS:
+            missing = sorted(want - stamps.get(topic, set()))
+            assert not missing, (k, topic, missing[:5], len(missing))
+        result = custom_data(run / "bag")["dicycle_result"]
+        assert result["verdict"] == "balanced" and result["plant"]["periods"] == 100
