@@ -72,7 +72,7 @@ def lost_before_fault(bag) -> int | str:
     return lost
 
 
-def foreign_publisher(stop_file):
+def foreign_publisher(stop_file, env):
     """A separate process answering every state with 300 N·m (token 0) until stop_file exists."""
     code = f"""
 import os, rclpy
@@ -87,7 +87,7 @@ n.create_subscription(PlantState, "state", on_state, q)
 while not os.path.exists({stop_file!r}):
     rclpy.spin_once(n, timeout_sec=0.05)
 """
-    return subprocess.Popen([sys.executable, "-c", code])
+    return subprocess.Popen([sys.executable, "-c", code], env=env)
 
 
 def run_case(name, out_dir, domain):
@@ -99,7 +99,7 @@ def run_case(name, out_dir, domain):
     helper = None
     stop_file = os.path.join(out_dir, f"{name}.stop")
     if fault and fault[0] == "foreign":
-        helper = foreign_publisher(stop_file)
+        helper = foreign_publisher(stop_file, env)
     start = time.monotonic()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     fault_at = start

@@ -496,7 +496,11 @@ def main(argv=None) -> int:
         doc = effective_parameters(args.params, args, nodes)
     except (OSError, ValueError, yaml.YAMLError) as err:
         print(f"[graph] bad parameters: {err}", file=sys.stderr, flush=True)
-        print("[graph] verdict: bad parameters (exit code 2)", flush=True)
+        with open(os.path.join(run_dir, "summary.json"), "w", encoding="utf-8") as fh:
+            json.dump({"verdict": "bad parameters", "verdict_line": f"bad parameters: {err}", "exit_code": 2,
+                       "nodes": [n.name for n in nodes], "argv": sys.argv[1:] if argv is None else argv,
+                       "plant": None}, fh, indent=2)
+        print(f"[graph] verdict: bad parameters: {err} (exit code 2)", flush=True)
         return 2
     if "plant" in doc and any(n.name == "plant" for n in nodes):
         plant = doc["plant"]["ros__parameters"]

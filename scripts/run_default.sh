@@ -4,14 +4,20 @@
 # frame and rider IMUs; Kalman tilt estimator; the paper's balance law under the Segway rules)
 # in lockstep for 20 s of simulated time, then a summary of the run.
 #   scripts/run_default.sh [graph.py options, e.g. -p plant.terrain:=bump --duration 30]
-# Output: runs/<time>-default/ with state.csv, params.yaml and one log per node.
+# Output: runs/<time>-default/ with state.csv, summary.json, params.yaml and one log per node.
+# Exit code: the run's verdict (docs/verdicts.md).
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$ROOT/scripts/setup.sh"
 source "$ROOT/scripts/env.sh"
 
 RUN="$ROOT/runs/$(date +%Y%m%d-%H%M%S)-default"
-python "$ROOT/scripts/graph.py" --run-dir "$RUN" --state-csv "$@"
-python -m dicycle_plant.summary "$RUN/state.csv"
+code=0
+python "$ROOT/scripts/graph.py" --run-dir "$RUN" --state-csv "$@" || code=$?
+if [ -s "$RUN/state.csv" ]; then
+  python -m dicycle_plant.summary "$RUN/state.csv"
+fi
 grep -h "plant finished" "$RUN"/plant.log "$RUN"/graph.log 2>/dev/null | sed 's/.*\]: /  /' || true
-echo "output: $RUN/state.csv; parameters: $RUN/params.yaml; logs: $RUN/*.log"
+echo "output: $RUN/state.csv; verdict and figures: $RUN/summary.json; parameters: $RUN/params.yaml; logs: $RUN/*.log"
+# the run's verdict is the exit code (docs/verdicts.md): 0 balanced, 3 fell, 4 safe-stopped, 5 stalled, 6 a node died
+exit "$code"
