@@ -153,6 +153,28 @@ def test_replaying_the_bag_into_a_fresh_estimator_reproduces_the_live_estimates(
     assert worst < math.radians(0.1), math.degrees(worst)
 
 
+def test_the_player_waits_for_its_subscribers_by_default_and_replays_every_message(recorded, tmp_path):
+    """No wait_for_subscribers given: the default (1) holds the replay until the reader of the
+    topic matched, so a reader started just before the player gets every state (the old default
+    0 replayed 1917 of 2001 into a fresh reader)."""
+    _, bag = recorded
+    from dicycle_msgs.msg import PlantState
+    got = []
+    node = Node("state_collector")
+    node.create_subscription(PlantState, "state", got.append, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        proc = subprocess.Popen([executable("dicycle_analysis", "player"), "--ros-args", "-p", f"bag_path:={bag}",
+                                 "-p", "topics:=/state", "-p", "rate:=0"],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        assert spin_until(node, lambda: proc.poll() is not None, timeout=60.0)
+        spin_until(node, lambda: len(got) >= PERIODS + 1, timeout=5.0)
+        out = proc.communicate()[0]
+    finally:
+        node.destroy_node()
+    assert proc.returncode == 0, out
+    assert len(got) == PERIODS + 1, (len(got), out)
+
+
 def test_player_refuses_a_corrupt_bag_and_replays_what_a_truncated_one_still_holds(recorded, tmp_path):
     _, bag = recorded
     missing = subprocess.run([executable("dicycle_analysis", "player"), "--ros-args", "-p",
