@@ -206,6 +206,9 @@ def effective_parameters(path: str, args, nodes) -> dict:
     for spec in nodes:
         if spec.outputs:
             doc[spec.name]["ros__parameters"].setdefault("wait_readers", wait_readers(spec, nodes, doc))
+    if "analysis" in names:          # the margins of the loop that runs, from this run's parameters
+        doc["analysis"]["ros__parameters"].setdefault("run_parameters", json.dumps(
+            {n: doc[n]["ros__parameters"] for n in ("plant", "controller") if n in names}))
     return doc
 
 

@@ -30,14 +30,15 @@ def ros():
     rclpy.try_shutdown()
 
 
-def swing_bag(path, seconds=40.0, freq=F_SWING, amplitude=0.02, scenario="forward_bump"):
+def swing_bag(path, seconds=40.0, freq=F_SWING, amplitude=0.02, scenario="forward_bump", parameters=True):
     """A bag of TiltEstimate (and PlantState) of a known swing, 100 Hz, with rider metadata."""
     store = dicycle_typestore()
     from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
     from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
     tilt_t = store.types["dicycle_msgs/msg/TiltEstimate"]
-    meta = {"scenario": scenario, "subject": "B", "repeat": 1, "seed": 9,
-            "parameters": {"plant": {"rider": "B"}, "controller": {"k1": 340.0, "k3": 40.0}}}
+    meta = {"scenario": scenario, "subject": "B", "repeat": 1, "seed": 9}
+    if parameters:
+        meta["parameters"] = {"plant": {"rider": "B"}, "controller": {"k1": 340.0, "k3": 40.0}}
     with BagWriter(path, "mcap", meta, typestore=store) as bag:
         bag.add_topic("/tilt", "dicycle_msgs/msg/TiltEstimate")
         for k in range(int(seconds * 100)):
@@ -82,8 +83,8 @@ def test_the_live_node_on_a_replayed_bag_yields_the_offline_numbers(tmp_path):
     offline = analyse_bag(bag)["sources"]["estimate"]["tilt"]
     node = Outputs()
     try:
-        with node_process("dicycle_analysis", "analysis", [("window", 100.0), ("rider", "B"),
-                                                          ("publish_rate", 5.0)], log_path=tmp_path / "an.log"):
+        with node_process("dicycle_analysis", "analysis", [("window", 100.0), ("publish_rate", 5.0)],
+                          log_path=tmp_path / "an.log"):
             assert spin_until(node, lambda: node.count_publishers("swing_frequency") >= 1, timeout=30.0)
             player = subprocess.run([executable("dicycle_analysis", "player"), "--ros-args", "-p",
                                      f"bag_path:={bag}", "-p", "rate:=5.0", "-p", "wait_for_subscribers:=1"],
@@ -97,9 +98,34 @@ def test_the_live_node_on_a_replayed_bag_yields_the_offline_numbers(tmp_path):
     assert live.frequency == pytest.approx(offline["frequency_hz"], abs=1e-9)
     assert live.confidence == pytest.approx(offline["confidence"], abs=1e-9)
     assert live.signal == "tilt:tilt"
+    # the margins are the recorded run's (the player publishes its parameters), not the node's defaults
     m = node.margin[-1]
-    assert m.stable and m.k1_prime == pytest.approx(680.0) and len(m.pole_real) == 2
+    recorded = analyse_bag(bag)["loop_margins"]
+    assert m.parameters_source == "bag (player)" and m.model == recorded["model"] == "full"
+    assert (m.k1_prime, m.k3_prime, m.k4_prime) == (680.0, 80.0, 0.0)
+    assert m.marginal and not m.stable                   # k4 = 0: the speed drifts
+    assert [[a, b] for a, b in zip(m.pole_real, m.pole_imag)] == recorded["poles"]
+    assert m.damped_frequency == pytest.approx(recorded["swing_mode"]["damped_frequency_hz"], abs=1e-12)
     assert m.k1_margin == pytest.approx(m.k1_prime - m.k1_bound_corrected)
+
+
+def test_without_recorded_parameters_the_live_node_and_the_report_print_no_margins(tmp_path):
+    bag = swing_bag(tmp_path / "swing", seconds=20.0, parameters=False)
+    r = analyse_bag(bag)
+    assert r["loop_margins"] is None and r["margins"] is None and "no margins" in r["margins_note"]
+    node = Outputs()
+    log = tmp_path / "an.log"
+    try:
+        with node_process("dicycle_analysis", "analysis", [("window", 100.0), ("publish_rate", 5.0)], log_path=log):
+            assert spin_until(node, lambda: node.count_publishers("swing_frequency") >= 1, timeout=30.0)
+            player = subprocess.run([executable("dicycle_analysis", "player"), "--ros-args", "-p",
+                                     f"bag_path:={bag}", "-p", "rate:=5.0"], capture_output=True, text=True, timeout=120)
+            assert player.returncode == 0, player.stdout + player.stderr
+            assert spin_until(node, lambda: node.swing and node.swing[-1].sample_count == 2000, timeout=20.0)
+    finally:
+        node.destroy_node()
+    assert node.swing and not node.margin
+    assert "parameters are unknown" in log.read_text()
 
 
 def test_report_folder_of_a_protocol_like_folder(tmp_path):

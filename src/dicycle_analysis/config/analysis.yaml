@@ -9,8 +9,5 @@
     f_min: 0.3              # [Hz]
     f_max: 5.0              # [Hz]
     publish_rate: 1.0       # [Hz]
-    rider: A                # Table 1 subject, for the margins
-    k1: 340.0               # as the controller [A/rad]
-    k3: 40.0                # as the controller [A·s/rad]
-    torque_constant: 2.0    # as the controller [N·m/A]
-    theta_dot0_from_data: true   # theta_dot0 = |tilt rate| at the window's zero crossings
+    run_parameters: ""      # the run's {"plant": {...}, "controller": {...}} as JSON; "" = unknown (the launcher sets it)
+    theta_dot0_from_data: false  # paper's bounds at theta_dot0 from the data (its heuristic) instead of 0

@@ -10,6 +10,7 @@ numbers the report computes from the bag.
 """
 from __future__ import annotations
 
+import json
 import math
 import sys
 
@@ -20,9 +21,12 @@ from dicycle_plant.params import ParameterError
 from dicycle_plant.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Imu
 
+from std_msgs.msg import String
+
+from .closed_loop import LoopError, loop_margins
 from .pipeline import SIGNALS, ImuTilt, SwingAnalyzer, margins_for, rate_at_zero_crossings, tilt_sample
 from .spectrum import SpectrumError
 
@@ -35,11 +39,11 @@ PARAMETERS = {
     "f_min": (float, "Hz", "lowest swing frequency searched", 0.0, 100.0),
     "f_max": (float, "Hz", "highest swing frequency searched", 0.01, 500.0),
     "publish_rate": (float, "Hz", "output rate", 0.01, 100.0),
-    "rider": (str, "", "Table 1 subject A-G, for the margins", None, None),
-    "k1": (float, "A/rad", "controller k1, for the margins", -1e5, 1e5),
-    "k3": (float, "A·s/rad", "controller k3, for the margins", -1e5, 1e5),
-    "torque_constant": (float, "N·m/A", "controller k, for the margins", 1e-6, 1e4),
-    "theta_dot0_from_data": (bool, "", "take theta_dot0 from the window's zero crossings (else 0)", None, None),
+    "run_parameters": (str, "", "the run's parameters as JSON {'plant': {...}, 'controller': {...}} (the "
+                       "launcher sets it; a player replaying a bag publishes them on run_parameters), '' = unknown: "
+                       "no margins", None, None),
+    "theta_dot0_from_data": (bool, "", "the paper's bounds with theta_dot0 from the window's zero crossings "
+                             "(its frozen-rate heuristic) instead of 0 (the equilibrium)", None, None),
 }
 MSGTYPES = {"tilt": ("tilt", TiltEstimate, "dicycle_msgs/msg/TiltEstimate"),
             "state": ("state", PlantState, "dicycle_msgs/msg/PlantState"),
@@ -72,6 +76,33 @@ class AnalysisNode(Node):
         self.dropped = 0
         self.imu = ImuTilt() if v["source"] == "imu" else None
         self.imu_axes_logged = False
+        self.run_params, self.params_source, self.loop = None, "", None
+        if v["run_parameters"]:
+            self._set_run_parameters(v["run_parameters"], "launcher")
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(String, "run_parameters", lambda m: self._set_run_parameters(m.data, "bag (player)"),
+                                 latched)
+        self.unknown_logged = False
+
+    def _set_run_parameters(self, text: str, source: str):
+        """The run's plant and controller parameters; the loop's margins are computed once here."""
+        try:
+            params = json.loads(text)
+            if not isinstance(params, dict):
+                raise ValueError("not a JSON object")
+            loop = loop_margins(params.get("plant") or {}, params.get("controller") or {})
+        except (ValueError, LoopError) as err:
+            if source == "launcher":
+                raise ParameterError(f"run_parameters: {err}") from err
+            self.get_logger().error(f"run_parameters from {source} refused: {err}")
+            return
+        self.run_params, self.params_source, self.loop = params, source, loop
+        sw = loop.swing
+        self.get_logger().info(
+            f"margins of the run's loop ({source}): {loop.model} model, {loop.rider}, gains {loop.gains}: "
+            f"{'stable' if loop.stable else 'marginal' if loop.marginal else 'UNSTABLE'}"
+            + (f", swing mode {sw.damped_frequency:.3f} Hz damped, zeta {sw.damping_ratio:.3f}" if sw else ""))
 
     def _on_message(self, msg):
         if self.imu is not None:                 # the mount from the first samples (ImuTilt)
@@ -103,23 +134,38 @@ class AnalysisNode(Node):
                              sample_count=est.samples)
         out.header.stamp.sec, out.header.stamp.nanosec = int(stamp), int(round((stamp % 1) * 1e9)) % 1_000_000_000
         self.swing_pub.publish(out)
+        if self.loop is None:
+            if not self.unknown_logged:
+                self.unknown_logged = True
+                self.get_logger().warn("the run's parameters are unknown (no run_parameters, no player's "
+                                       "run_parameters topic): swing frequency only, no margins")
+            return
         t, x, r = self.analyzer.arrays()
         td0 = rate_at_zero_crossings(t, x, r) if self.v["theta_dot0_from_data"] else 0.0
-        m = margins_for({"rider": self.v["rider"]}, {"k1": self.v["k1"], "k3": self.v["k3"],
-                                                     "torque_constant": self.v["torque_constant"]},
-                        td0 if math.isfinite(td0) else 0.0)
-        self.margin_pub.publish(margin_message(m, out.header, "parameters"))
+        paper = margins_for(self.run_params.get("plant"), self.run_params.get("controller"),
+                            td0 if math.isfinite(td0) else 0.0)
+        self.margin_pub.publish(margin_message(self.loop, paper, out.header, self.params_source,
+                                               f"parameters, {out.signal}"))
 
 
-def margin_message(m, header, source: str) -> ResonanceMargin:
-    out = ResonanceMargin(theta_dot0=m.theta_dot0, k1_prime=m.k1_prime, k3_prime=m.k3_prime, stable=m.stable,
-                          pole_real=[float(p.real) for p in m.poles], pole_imag=[float(p.imag) for p in m.poles],
-                          natural_frequency=m.natural_frequency, damping_ratio=m.damping_ratio, resonant=m.resonant,
-                          resonant_frequency=m.resonant_frequency, resonant_peak_gain=m.resonant_peak_gain,
-                          k1_bound_printed=m.k1_bound_printed, k1_bound_corrected=m.k1_bound_corrected,
-                          k3_bound_printed=m.k3_bound_printed, k3_bound_corrected=m.k3_bound_corrected,
-                          k1_margin=m.k1_prime - m.k1_bound_corrected,
-                          k3_margin=m.k3_prime - m.k3_bound_corrected, source=source)
+def margin_message(loop, paper, header, parameters_source: str, source: str) -> ResonanceMargin:
+    """The loop's margins (closed_loop.LoopMargins) with the paper's k4 = 0 bounds beside."""
+    sw = loop.swing
+    nan = math.nan
+    out = ResonanceMargin(model=loop.model, rider=loop.rider, parameters_source=parameters_source,
+                          theta_dot0=paper.theta_dot0, k1_prime=loop.gains["k1_prime"],
+                          k3_prime=loop.gains["k3_prime"], k4_prime=loop.gains["k4_prime"],
+                          stable=loop.stable, marginal=loop.marginal,
+                          pole_real=[float(p.real) for p in loop.poles], pole_imag=[float(p.imag) for p in loop.poles],
+                          natural_frequency=sw.natural_frequency if sw else nan,
+                          damping_ratio=sw.damping_ratio if sw else nan,
+                          damped_frequency=sw.damped_frequency if sw else nan,
+                          resonant=math.isfinite(loop.frf_peak_frequency),
+                          resonant_frequency=loop.frf_peak_frequency, resonant_peak_gain=loop.frf_peak_gain,
+                          k1_bound_printed=paper.k1_bound_printed, k1_bound_corrected=paper.k1_bound_corrected,
+                          k3_bound_printed=paper.k3_bound_printed, k3_bound_corrected=paper.k3_bound_corrected,
+                          k1_margin=paper.k1_prime - paper.k1_bound_corrected,
+                          k3_margin=paper.k3_prime - paper.k3_bound_corrected, source=source)
     out.header = header
     return out
 

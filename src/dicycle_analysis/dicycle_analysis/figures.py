@@ -15,10 +15,11 @@ def all_figures(runs, out_dir) -> list:
     made = []
     made.append(_tilt_ranges(runs, out_dir / "fig8_tilt_range.png"))
     made.append(_spectra(runs, out_dir / "fig9_10_spectra.png"))
-    made.append(_regions(runs, out_dir / "fig11_14_parameter_regions.png"))
-    params = (runs[0].get("parameters") or {})
-    made.append(_responses(response_sweeps(params.get("plant"), params.get("controller")),
-                           out_dir / "fig12_13_response.png"))
+    params = runs[0].get("parameters")
+    if params:      # no recorded parameters (a real vehicle): nothing to draw that would be this vehicle's
+        made.append(_regions(runs, out_dir / "fig11_14_parameter_regions.png"))
+        made.append(_responses(response_sweeps(params.get("plant"), params.get("controller")),
+                               out_dir / "fig12_13_response.png"))
     return [str(p) for p in made if p]
 
 

@@ -7,6 +7,8 @@ is replayed and the player says where it stopped.
 """
 from __future__ import annotations
 
+import json
+import os
 import sys
 import time
 
@@ -15,13 +17,15 @@ from builtin_interfaces.msg import Time
 from dicycle_plant.executors import make_executor
 from dicycle_plant.params import ParameterError
 from dicycle_plant.ros_params import declare_from_table, package_defaults, refuse_live_changes
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
 
 from .bags import message_class as get_message
-from .bags import BEST_EFFORT_TOPICS, BagError, read_messages, salvage
+from .bags import BEST_EFFORT_TOPICS, BagError, custom_data, read_messages, salvage
 
 PARAMETERS = {
     "bag_path": (str, "", "bag folder to replay", None, None),
@@ -81,6 +85,16 @@ class PlayerNode(Node):
                                                            QoSProfile(depth=1000, reliability=reliability))
         self.clock_pub = (self.create_publisher(Clock, "/clock", 10)
                           if v["publish_clock"] and "/clock" not in self.pubs else None)
+        # the recorded run's parameters, latched, so a live analysis node computes the margins
+        # of the loop that ran (dicycle_analysis.analysis_node)
+        recorded = custom_data(v["bag_path"]).get("parameters") if os.path.isdir(v["bag_path"]) else None
+        self.params_pub = None
+        if isinstance(recorded, dict):
+            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.params_pub = self.create_publisher(String, "run_parameters", latched)
+            self.params_pub.publish(String(data=json.dumps(
+                {"plant": recorded.get("plant") or {}, "controller": recorded.get("controller") or {}})))
         self.published = 0
         self.get_logger().info(f"replaying {len(self.messages)} messages on {sorted(self.pubs)} "
                                f"from {v['bag_path']} at rate {v['rate']:g}")
@@ -103,6 +117,13 @@ class PlayerNode(Node):
         asked = [t for t in self.pubs if self.count_subscribers(self.pubs[t].topic_name) > 0]
         return (any(n >= need for n in matched.values())
                 and all(matched[t] >= need for t in asked))
+
+    def flush(self, timeout: float = 5.0) -> None:
+        """Wait until every reader acknowledged what was published: a reliable reader of a fast
+        replay would otherwise lose the tail when the process exits (measured: 209 of 301)."""
+        for pub in list(self.pubs.values()) + ([self.clock_pub] if self.clock_pub else []):
+            if not pub.wait_for_all_acked(Duration(seconds=timeout)):
+                self.get_logger().warn(f"{pub.topic_name}: not every reader acknowledged within {timeout:g} s")
 
     def play(self, executor) -> None:
         rate = self.v["rate"]
@@ -135,6 +156,7 @@ def main(args=None):
         if not node.wait_for_subscribers(executor):
             node.get_logger().warn("not every subscriber matched within wait_timeout; playing anyway")
         node.play(executor)
+        node.flush()
         node.get_logger().info(f"published {node.published} messages" + (f"; {node.damage}" if node.damage else ""))
         code = 3 if node.damage else 0
     except ParameterError as err:

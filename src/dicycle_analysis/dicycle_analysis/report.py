@@ -19,6 +19,8 @@ from .pipeline import (ImuTilt, SwingAnalyzer, controller_gains, margins_for, pe
                        rate_at_zero_crossings, tilt_sample)
 from dicycle_plant.params import GRAVITY
 
+from .closed_loop import as_dict as loop_dict
+from .closed_loop import loop_margins
 from .resonance import inverse_region, margins, response_gain
 from .spectrum import SpectrumError
 
@@ -110,12 +112,20 @@ def analyse_bag(path, typestore=None) -> dict:
     out["main_source"] = main
     td0 = out["sources"][main]["theta_dot0"]
     td0 = td0 if math.isfinite(td0) else 0.0
-    plant, controller = params.get("plant", {}), params.get("controller", {})
-    m = margins_for(plant, controller, td0)
-    m0 = margins_for(plant, controller, 0.0)
+    if not params.get("plant") and not params.get("controller"):
+        # a real vehicle's bag (or one without recorded parameters): nothing is known of its loop
+        out["parameters"] = None
+        out["loop_margins"] = out["margins"] = out["margins_theta_dot0_zero"] = None
+        out["margins_note"] = "the bag records no plant or controller parameters: no margins (they would be " \
+                              "the dicycle's defaults, not this vehicle's)"
+        return out
+    plant, controller = params.get("plant") or {}, params.get("controller") or {}
     out["parameters"] = {"plant": plant, "controller": controller}
-    out["margins"] = _margins_dict(m)
-    out["margins_theta_dot0_zero"] = _margins_dict(m0)
+    # the prediction: the loop that ran, at equilibrium (theta_dot0 = 0)
+    out["loop_margins"] = loop_dict(loop_margins(plant, controller))
+    # beside it, the paper's k4 = 0 quadratic: at equilibrium, and with its frozen-rate heuristic
+    out["margins_theta_dot0_zero"] = _margins_dict(margins_for(plant, controller, 0.0))
+    out["margins"] = _margins_dict(margins_for(plant, controller, td0))
     f = out["sources"][main].get("tilt", {}).get("frequency_hz", math.nan)
     if f is not None and math.isfinite(f) and f > 0:
         k1 = inverse_region(pendulum_terms(plant), f, td0, K3_GRID)
@@ -245,16 +255,37 @@ def markdown(runs, errors, table, include_failed=False) -> str:
         paper = ("1.076-1.174" if "bump" in cond else "0.881" if cond == "rapid_stop" else "-")
         lines.append(f"| {cond} | " + " | ".join(f"{row[s]:.3f}" if s in row else "-" for s in subjects)
                      + f" | {paper} |")
-    m = runs[0]["margins_theta_dot0_zero"]
-    lines += ["", "## Resonance margins (linearised at theta = 0, theta_dot0 = 0, first run's parameters)", "",
-              f"- k1' = {m['k1_prime']:.1f} N·m/rad, k3' = {m['k3_prime']:.1f} N·m·s/rad: "
-              f"{'stable' if m['stable'] else 'UNSTABLE'}, natural frequency {m['natural_frequency']:.3f} Hz, "
-              f"damping ratio {m['damping_ratio']:.3f}, "
-              + (f"resonant peak at {m['resonant_frequency']:.3f} Hz" if m["resonant"] else "no resonant peak"),
-              f"- corrected bounds: stable iff k1' > {m['k1_bound_corrected']:.1f} N·m/rad; no peak iff "
-              f"k3' >= {m['k3_bound_corrected']:.1f} N·m·s/rad"]
-    for v in m["verdicts"]:
-        lines.append(f"- **printed vs corrected:** {v}")
+    lines += ["", "## Margins of the loop that ran (each run's recorded parameters)", ""]
+    known = [r for r in runs if r.get("loop_margins")]
+    if not known:
+        lines.append(f"- {runs[0].get('margins_note', 'no recorded parameters: no margins')}")
+    seen = set()
+    for r in known:
+        lm = r["loop_margins"]
+        key = json.dumps([lm["model"], lm["gains"], lm["rider"], r["subject"]], sort_keys=True)
+        if key in seen:
+            continue
+        seen.add(key)
+        sw = lm["swing_mode"]
+        g = lm["gains"]
+        lines.append(
+            f"- subject {r['subject'] or '-'}, {lm['model']} model, {lm['mode']} mode, rider {lm['rider']}, "
+            f"k1' = {g['k1_prime']:.1f}, k3' = {g['k3_prime']:.1f}, k4' = {g['k4_prime']:.1f}: **{lm['verdict']}**"
+            + (f"; swing mode {sw['damped_frequency_hz']:.3f} Hz damped (natural {sw['natural_frequency_hz']:.3f} Hz, "
+               f"zeta {sw['damping_ratio']:.3f})" if sw else "; no oscillatory mode")
+            + (f"; peak of |theta / tau_human| at {lm['frf_peak_frequency_hz']:.3f} Hz"
+               if lm["frf_peak_frequency_hz"] == lm["frf_peak_frequency_hz"] else ""))
+        m, mh = r["margins_theta_dot0_zero"], r["margins"]
+        lines.append(
+            f"  - the paper's eq 25 (k4 = 0, simplified model), corrected, theta_dot0 = 0: "
+            f"{'stable' if m['stable'] else 'UNSTABLE'}, natural {m['natural_frequency']:.3f} Hz, zeta "
+            f"{m['damping_ratio']:.3f}; with the paper's frozen-rate heuristic (theta_dot0 = "
+            f"{mh['theta_dot0']:.3f} rad/s from the data): natural {mh['natural_frequency']:.3f} Hz, zeta "
+            f"{mh['damping_ratio']:.3f}")
+        lines.append(f"  - corrected bounds (k4 = 0): stable iff k1' > {m['k1_bound_corrected']:.1f} N·m/rad; "
+                     f"no peak iff k3' >= {m['k3_bound_corrected']:.1f} N·m·s/rad")
+        for v in m["verdicts"]:
+            lines.append(f"  - **printed vs corrected:** {v}")
     lines += ["", "## Runs", "", "| bag | subject | condition | verdict | swing [Hz] | confidence "
               "| frame tilt range [deg] | rider tilt range [deg] | theta_dot0 [rad/s] |",
               "|---|---|---|---|---|---|---|---|---|"]

@@ -117,6 +117,30 @@ def margins(terms: PendulumTerms, k1p: float, k3p: float, theta_dot0: float = 0.
                    k1_crit, k1_crit, k3_bound, k3_printed, printed_26, k > 0.0)
 
 
+@dataclass(frozen=True)
+class CubicMargins:
+    """The simplified loop with all three gains (tau_wheel = k1' theta + k3' theta_dot + k4' phi_dot):
+    characteristic polynomial D s^3 + (b k3' - k4' (J + a12)) s^2 + K s + k4' m_p g l, J = I_p + m_p l^2
+    about the axle (docs/derivation.md; k4' = 0 gives s times the quadratic of eq 25)."""
+
+    coefficients: tuple         # (s^3, s^2, s, 1)
+    poles: tuple
+    stable: bool                # Routh-Hurwitz: every coefficient > 0 and a2 a1 > a3 a0
+    k4_limit: float             # k4' below which the s^2 coefficient stays > 0 [N·m·s/rad]
+
+
+def cubic_margins(terms: PendulumTerms, k1p: float, k3p: float, k4p: float, theta_dot0: float = 0.0) -> CubicMargins:
+    for name, value, unit in (("k1'", k1p, "N·m/rad"), ("k3'", k3p, "N·m·s/rad"), ("k4'", k4p, "N·m·s/rad"),
+                              ("theta_dot0", theta_dot0, "rad/s")):
+        _check(name, value, unit)
+    t = terms
+    k = k1p * t.b + t.a12 ** 2 * theta_dot0 ** 2 - t.mgl * t.a11
+    a3, a2, a1, a0 = t.d, t.b * k3p - k4p * (t.inertia_p + t.a12), k, k4p * t.mgl
+    stable = a3 > 0 and a2 > 0 and a1 > 0 and a0 > 0 and a2 * a1 > a3 * a0
+    return CubicMargins((a3, a2, a1, a0), tuple(np.roots([a3, a2, a1, a0])), stable,
+                        t.b * k3p / (t.inertia_p + t.a12))
+
+
 def response_gain(terms: PendulumTerms, k1p: float, k3p: float, freq_hz, theta_dot0: float = 0.0):
     """|theta / tau_human| [rad/(N·m)] of the linearised loop at the given frequencies [Hz]."""
     t = terms
