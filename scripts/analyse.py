@@ -38,8 +38,11 @@ def main(argv=None) -> int:
     if report["not_balanced"]:
         print(f"  {len(report['not_balanced'])} run(s) did not end balanced: "
               f"{'included in' if args.include_failed else 'left out of'} the averages (report.md lists them)")
-    for cond, row in report["swing_frequency_table_hz"].items():
-        print(f"  {cond:<14} " + "  ".join(f"{s} {f:.3f}" for s, f in row.items()) + " Hz")
+    for cond, row in report["swing_cells"].items():
+        print(f"  {cond:<14} " + "  ".join(
+            f"{s} {'-' if c['mean_hz'] is None else format(c['mean_hz'], '.3f')}"
+            + (f"±{c['sd_hz']:.3f}" if c["sd_hz"] is not None else "") + f" ({c['n']}/{c['runs']})"
+            for s, c in row.items()) + " Hz")
     return 0
 
 

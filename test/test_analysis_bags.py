@@ -58,8 +58,8 @@ def swing_bag(path, seconds=40.0, freq=F_SWING, amplitude=0.02, scenario="forwar
 def test_a_known_swing_in_a_bag_is_found_with_its_margins(tmp_path):
     r = analyse_bag(swing_bag(tmp_path / "swing"))
     est = r["sources"]["estimate"]
-    assert abs(est["tilt"]["frequency_hz"] - F_SWING) <= est["tilt"]["uncertainty_hz"]
-    assert abs(est["tilt_rate"]["frequency_hz"] - F_SWING) <= est["tilt_rate"]["uncertainty_hz"]
+    assert abs(est["tilt"]["frequency_hz"] - F_SWING) <= 0.01
+    assert abs(est["tilt_rate"]["frequency_hz"] - F_SWING) <= 0.01
     assert est["tilt_range_deg"] == pytest.approx(math.degrees(0.04), rel=1e-3)
     # theta_dot0 = |rate| at the zero crossings = A 2 pi f
     assert est["theta_dot0"] == pytest.approx(0.02 * 2 * math.pi * F_SWING, rel=1e-3)
@@ -147,8 +147,12 @@ def test_report_folder_of_a_protocol_like_folder(tmp_path):
     assert len(report["runs"]) == 2 and len(report["errors"]) == 1 and "broken" in report["errors"][0]["bag"]
     md = (tmp_path / "report" / "report.md").read_text()
     assert "1.076-1.174" in md and "0.881" in md and "printed vs corrected" in md
-    for name in ("fig8_tilt_range.png", "fig9_10_spectra.png", "fig11_14_parameter_regions.png",
-                 "fig12_13_response.png"):
+    assert "(fig9_10_spectra_rapid_stop.png)" in md                # report.md links each figure
+    cells = report["swing_cells"]
+    assert cells["rapid_stop"]["B"]["mean_hz"] == pytest.approx(0.881, abs=0.01)
+    assert cells["rapid_stop"]["B"]["n"] == 1 and cells["rapid_stop"]["B"]["balanced"] == 1
+    for name in ("fig8_tilt_range.png", "fig9_10_spectra_forward_bump.png", "fig9_10_spectra_rapid_stop.png",
+                 "fig11_14_parameter_regions.png", "fig12_13_response.png"):
         assert (tmp_path / "report" / name).stat().st_size > 10_000, name
 
 

@@ -32,9 +32,49 @@ def test_swing_frequency_of_known_signals_within_the_stated_resolution(f, noise,
         t, x = t[keep], x[keep]
     est = swing_frequency(t, x, segment=10.0)
     assert est.resolution == pytest.approx(0.1, rel=0.01)      # 1 / segment, from the median rate
-    assert abs(est.frequency - f) <= est.uncertainty, (est.frequency, est.uncertainty)
-    assert est.uncertainty == pytest.approx(0.05, rel=0.01)
-    assert est.confidence > 0.8 and est.samples > 5000
+    assert abs(est.frequency - f) <= 0.01, (est.frequency, est.uncertainty)
+    assert 0.0 < est.uncertainty < 0.02                        # a statistical interval, not half a bin
+    assert est.confidence > 0.8 and est.samples > 5000 and not est.at_edge
+
+
+@pytest.mark.parametrize("f", [0.881, 1.076, 1.1, 1.174, 2.5])
+def test_a_sine_in_noise_is_found_within_0_01_hz_at_a_10_s_window(f):
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 10.0, 0.01)
+    for _ in range(10):
+        x = np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) + 0.3 * rng.standard_normal(t.size)
+        est = swing_frequency(t, x, segment=10.0, bootstrap=0)
+        assert abs(est.frequency - f) <= 0.01, est.frequency
+
+
+@pytest.mark.parametrize("noise", ["white", "coloured"])
+def test_the_95_percent_interval_covers_the_truth(noise):
+    """100 seeded synthetic swings (f in 0.8-1.3 Hz, random phase, 20 s at 100 Hz) in white noise
+    (sigma 0.5 x the amplitude) or in AR(1) noise (pole 0.95): the interval holds the truth in at
+    least 90 % of the trials (measured: 98 % and 99 %), and it stays narrow."""
+    rng = np.random.default_rng(2024)
+    t = np.arange(0.0, 20.0, 0.01)
+    hits, widths = 0, []
+    for _ in range(100):
+        f = rng.uniform(0.8, 1.3)
+        if noise == "white":
+            n = 0.5 * rng.standard_normal(t.size)
+        else:
+            e = 0.3 * rng.standard_normal(t.size)
+            n = np.zeros(t.size)
+            for i in range(1, t.size):
+                n[i] = 0.95 * n[i - 1] + e[i]
+        est = swing_frequency(t, np.sin(2 * np.pi * f * t + rng.uniform(0, 2 * np.pi)) + n, segment=10.0)
+        hits += abs(est.frequency - f) <= est.uncertainty
+        widths.append(est.uncertainty)
+    assert hits >= 90, hits
+    assert np.median(widths) < 0.03
+
+
+def test_a_peak_on_the_band_edge_is_flagged():
+    t = np.arange(0.0, 30.0, 0.01)
+    est = swing_frequency(t, np.sin(2 * np.pi * 0.1 * t), f_min=0.3, f_max=5.0)
+    assert est.at_edge and math.isnan(est.uncertainty)
 
 
 def test_swing_frequency_picks_the_stronger_of_two_and_reports_low_confidence_for_noise():

@@ -283,3 +283,32 @@ def as_dict(m: LoopMargins) -> dict:
             "poles": [[p.real, p.imag] for p in m.poles], "modes": [mode(x) for x in m.modes],
             "swing_mode": mode(m.swing), "frf_peak_frequency_hz": m.frf_peak_frequency,
             "frf_peak_gain_rad_per_Nm": m.frf_peak_gain, "pade_order": m.pade_order, "notes": list(m.notes)}
+
+
+def main(argv=None) -> int:
+    """Print the swing mode of the loop for each subject:
+    python -m dicycle_analysis.closed_loop [--subjects ABCDEFG] [-p plant.NAME=VALUE] [-p controller.NAME=VALUE]"""
+    import argparse
+    import yaml
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("--subjects", default="ABCDEFG")
+    parser.add_argument("-p", action="append", default=[], metavar="NODE.NAME=VALUE")
+    args = parser.parse_args(argv)
+    plant, controller = {}, {}
+    for item in args.p:
+        key, _, value = item.partition("=")
+        node, _, name = key.partition(".")
+        {"plant": plant, "controller": controller}[node][name] = yaml.safe_load(value)
+    print("subject | verdict | swing damped [Hz] | natural [Hz] | zeta | FRF peak [Hz]")
+    for subject in args.subjects:
+        m = loop_margins({**plant, "rider": subject}, controller)
+        sw = m.swing
+        print(f"{subject} | {verdict(m).split(':')[0]} | "
+              + (f"{sw.damped_frequency:.3f} | {sw.natural_frequency:.3f} | {sw.damping_ratio:.3f}" if sw else "- | - | -")
+              + f" | {m.frf_peak_frequency:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

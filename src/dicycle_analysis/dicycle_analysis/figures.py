@@ -14,16 +14,18 @@ def all_figures(runs, out_dir) -> list:
     from .report import response_sweeps
     made = []
     made.append(_tilt_ranges(runs, out_dir / "fig8_tilt_range.png"))
-    made.append(_spectra(runs, out_dir / "fig9_10_spectra.png"))
+    made.extend(_spectra(runs, out_dir))
     params = runs[0].get("parameters")
     if params:      # no recorded parameters (a real vehicle): nothing to draw that would be this vehicle's
         made.append(_regions(runs, out_dir / "fig11_14_parameter_regions.png"))
         made.append(_responses(response_sweeps(params.get("plant"), params.get("controller")),
-                               out_dir / "fig12_13_response.png"))
+                               out_dir / "fig12_13_response.png", runs[0]["subject"]))
     return [str(p) for p in made if p]
 
 
 def _tilt_ranges(runs, path):
+    from .report import counts_in_averages
+    runs = [r for r in runs if counts_in_averages(r)]
     conds = sorted({r["scenario"] for r in runs if r["scenario"]})
     if not conds:
         return None
@@ -37,7 +39,8 @@ def _tilt_ranges(runs, path):
     ax.bar(x + 0.2, rider, 0.4, label="subject (rider)")
     ax.set_xticks(x, conds, rotation=15)
     ax.set_ylabel("tilt range [deg]")
-    ax.set_title("Tilt range of subject and frame per condition (cf. Fig 8)")
+    ax.set_title(f"Tilt range (max - min) of subject and frame per condition: mean over the {len(runs)} runs that "
+                 "ended balanced (cf. Fig 8)", fontsize=9)
     ax.legend()
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -45,31 +48,60 @@ def _tilt_ranges(runs, path):
     return path
 
 
-def _spectra(runs, path):
-    fig, ax = plt.subplots(figsize=(8, 4))
-    shown = 0
-    for r in runs:
-        spec = r["sources"][r["main_source"]].get("spectrum")
-        if spec and r["scenario"] in ("forward_bump", "backward_bump", "rapid_stop") and shown < 6:
-            ax.semilogy(spec["freqs"], np.maximum(spec["power"], 1e-16),
-                        label=f"{r['subject']} {r['scenario']} r{r['repeat']}")
-            shown += 1
-    if not shown:
-        for r in runs[:3]:
-            spec = r["sources"][r["main_source"]].get("spectrum")
-            if spec:
-                ax.semilogy(spec["freqs"], np.maximum(spec["power"], 1e-16), label=str(r["bag"])[-40:])
-    for f in (0.881, 1.076, 1.174):
-        ax.axvline(f, color="grey", lw=0.8, ls="--")
-    ax.set_xlim(0, 5)
-    ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel("tilt PSD [rad^2/Hz]")
-    ax.set_title("Tilt spectra (Welch, Hann); dashed: the paper's swing frequencies (cf. Figs 9-10)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+PANELS = (("tilt", "tilt", "tilt PSD [rad²/Hz]"), ("tilt", "tilt_rate", "tilt-rate PSD [(rad/s)²/Hz]"),
+          ("tilt", "tilt_accel", "tilt-acceleration PSD [(rad/s²)²/Hz]"),
+          ("drive", "tilt", "driving-acceleration PSD [(m/s²)²/Hz]"))
+PAPER_LINES = ((0.881, "paper, rapid stop 0.881 Hz"), (1.076, "paper, bump 1.076 Hz"), (1.174, "paper, bump 1.174 Hz"))
+
+
+def _spectra(runs, out_dir) -> list:
+    """Figs 9-10: per condition, four panels (tilt, tilt rate, tilt acceleration of the main
+    source, driving acceleration), each the mean Welch PSD over the condition's runs that count
+    (ended balanced) with its peak marked, the paper's swing frequencies as labelled lines."""
+    from .report import counts_in_averages
+    made = []
+    conds = sorted({r["scenario"] for r in runs if r["scenario"]}) or [None]
+    for cond in conds:
+        group = [r for r in runs if r["scenario"] == cond and counts_in_averages(r)]
+        if not group:
+            continue
+        fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+        drawn = 0
+        for ax, (source, signal, ylabel) in zip(axes.flat, PANELS):
+            specs = [(r["sources"].get(r["main_source"] if source == "tilt" else source) or {}).get("spectra", {})
+                     .get(signal) for r in group]
+            specs = [sp for sp in specs if sp is not None]
+            if not specs:
+                ax.set_visible(False)
+                continue
+            f = np.asarray(specs[0]["freqs"])
+            mean = np.mean([np.interp(f, sp["freqs"], sp["power"]) for sp in specs], axis=0)
+            band = (f >= 0.3) & (f <= 5.0)
+            k = np.flatnonzero(band)[np.argmax(mean[band])]
+            ax.semilogy(f, np.maximum(mean, 1e-30), "b-", lw=1.2, label=f"mean PSD, {len(specs)} runs")
+            ax.plot([f[k]], [mean[k]], "rv", ms=8, label=f"peak {f[k]:.3f} Hz")
+            for fp, label in PAPER_LINES:
+                ax.axvline(fp, color="grey", lw=0.8, ls="--")
+                ax.annotate(label, (fp, mean[k] * 1.5), rotation=90, fontsize=6, color="grey", ha="right", va="top")
+            ax.set_xlim(0.0, 5.0)
+            ax.set_ylim(mean[k] * 1e-3, mean[k] * 3.0)          # three decades below the peak
+            ax.set_xlabel("frequency [Hz]")
+            ax.set_ylabel(ylabel)
+            ax.legend(fontsize=7, loc="upper right")
+            drawn += 1
+        if not drawn:
+            plt.close(fig)
+            continue
+        subjects = "".join(sorted({r["subject"] or "-" for r in group}))
+        fig.suptitle(f"Spectra of {cond or 'the bag'} (cf. Figs 9-10): mean Welch PSD (Hann, zero-padded) over "
+                     f"{len(group)} balanced run(s), subjects {subjects}; dashed: the paper's measured swing "
+                     "frequencies", fontsize=9)
+        fig.tight_layout()
+        path = out_dir / f"fig9_10_spectra_{cond or 'bag'}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        made.append(path)
+    return made
 
 
 def _regions(runs, path):
@@ -92,21 +124,31 @@ def _regions(runs, path):
     from .report import bound_sweeps
     params = runs[0].get("parameters") or {}
     for sax, (name, sweep) in zip(sweep_axes, bound_sweeps(params.get("plant"), params.get("controller")).items()):
-        sax.plot(sweep["x"], sweep["k1_bound"], "b-", label="k1' stability bound (k1' above)")
+        k1b = np.asarray(sweep["k1_bound"], dtype=float)
+        sax.plot(sweep["x"], k1b, "b-", label="k1' stability bound")
+        top = np.nanmax(k1b) * 1.3 if np.isfinite(k1b).any() else 1.0
+        sax.fill_between(sweep["x"], k1b, top, color="b", alpha=0.08, label="stable side (k1' above)")
+        sax.axhline(m["k1_prime"], color="b", lw=0.8, ls=":", label=f"controller k1' = {m['k1_prime']:.0f}")
         sax.set_xlabel(sweep["label"])
         sax.set_ylabel("k1' [N·m/rad]", color="b")
         s2 = sax.twinx()
-        s2.plot(sweep["x"], sweep["k3_bound"], "r--", label="k3' no-peak bound (k3' above)")
+        s2.plot(sweep["x"], sweep["k3_bound"], "r--", label="k3' no-peak bound (no peak above)")
+        s2.axhline(m["k3_prime"], color="r", lw=0.8, ls=":", label=f"controller k3' = {m['k3_prime']:.0f}")
         s2.set_ylabel("k3' [N·m·s/rad]", color="r")
-        sax.set_title(f"corrected bounds against {name}")
-    fig.suptitle("Parameter regions (cf. Figs 11, 14): inverse problem and corrected eq 29/30 bounds")
+        h1, l1 = sax.get_legend_handles_labels()
+        h2, l2 = s2.get_legend_handles_labels()
+        sax.legend(h1 + h2, l1 + l2, fontsize=6, loc="upper left")
+        sax.set_title(f"corrected bounds against {name}", fontsize=9)
+    fig.suptitle(f"Parameter regions (cf. Figs 11, 14): inverse problem of the measured swing per run, and the "
+                 f"corrected eq 29/30 bounds (k4 = 0 quadratic) at subject {runs[0]['subject'] or '-'}'s recorded "
+                 "parameters", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 
 
-def _responses(sweeps, path):
+def _responses(sweeps, path, subject=None):
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     for ax, name, label in ((axes[0], "com_height", "COM height l / l_A"), (axes[1], "inertia", "own MOI I_p / I_p,A")):
         s = sweeps[name]
@@ -116,7 +158,8 @@ def _responses(sweeps, path):
         ax2 = ax.twinx()
         ax2.plot(s["scale"], s["peak_frequency_hz"], "r--")
         ax2.set_ylabel("peak frequency [Hz]", color="r")
-    fig.suptitle("Response to the rider's torque against COM height and MOI (cf. Figs 12-13)")
+    fig.suptitle(f"Peak response |theta / tau_human| to the rider's torque against COM height and MOI (cf. Figs "
+                 f"12-13): k4 = 0 quadratic model at subject {subject or '-'}'s recorded parameters", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -25,8 +25,16 @@ from .resonance import inverse_region, margins, response_gain
 from .spectrum import SpectrumError
 
 PAPER = {"bump": (1.076, 1.174), "rapid_stop": (0.881, 0.881)}
+SOURCE_NAMES = {"estimate": "estimator tilt", "ground_truth": "ground-truth pitch", "imu": "IMU tilt"}
+MIN_CONFIDENCE = 0.3     # below it (or with the peak on a band edge) a run shows "no clear swing"
+
+
+def clear_swing(est) -> bool:
+    """A swing the tables may average: a peak inside the band holding >= MIN_CONFIDENCE of its
+    power (white noise reads below 0.3, a clean swing above 0.8: test_analysis_core.py)."""
+    return bool(math.isfinite(est.frequency) and not est.at_edge and est.confidence >= MIN_CONFIDENCE)
 SOURCES = (("estimate", "/tilt", "frame"), ("ground_truth", "/state", "frame"),
-           ("rider", "/state", "rider"), ("imu", None, "frame"))
+           ("rider", "/state", "rider"), ("imu", None, "frame"), ("drive", "/state", "frame"))
 K3_GRID = np.linspace(1.0, 200.0, 200)
 
 
@@ -56,6 +64,8 @@ def _collect(path, typestore):
                     for name in ("ground_truth", "rider"):
                         s = tilt_sample(conn.msgtype, msg, "rider" if name == "rider" else "frame")
                         analyzers[name].add(*s)
+                    # the driving (wheel-centre) acceleration, the fourth panel of Figs 9-10
+                    analyzers["drive"].add(s[0], float(msg.x_ddot), math.nan)
                 elif conn.topic == "/tilt":
                     s = tilt_sample(conn.msgtype, msg)
                     if math.isfinite(s[1]):
@@ -92,23 +102,28 @@ def analyse_bag(path, typestore=None) -> dict:
         if len(analyzer.samples) < 16:
             continue
         t, x, r = analyzer.arrays()
-        entry = {"samples": int(t.size), "span_s": float(t[-1] - t[0]),
-                 "tilt_range_deg": float(np.degrees(x.max() - x.min())),
-                 "theta_dot0": rate_at_zero_crossings(t, x, r)}
-        for signal in ("tilt", "tilt_rate", "tilt_accel"):
+        entry = {"samples": int(t.size), "span_s": float(t[-1] - t[0])}
+        if name == "drive":
+            entry["range_m_s2"] = float(x.max() - x.min())
+        else:
+            entry.update({"tilt_range_deg": float(np.degrees(x.max() - x.min())),
+                          "theta_dot0": rate_at_zero_crossings(t, x, r)})
+        for signal in (("tilt",) if name == "drive" else ("tilt", "tilt_rate", "tilt_accel")):
             try:
                 est = analyzer.estimate(signal)
             except SpectrumError as err:
                 entry[signal] = {"error": str(err)}
                 continue
             entry[signal] = {"frequency_hz": est.frequency, "uncertainty_hz": est.uncertainty,
-                             "confidence": est.confidence, "resolution_hz": est.resolution}
-            if signal == "tilt":
-                entry["spectrum"] = {"freqs": est.freqs.tolist(), "power": est.power.tolist()}
+                             "confidence": est.confidence, "resolution_hz": est.resolution, "at_edge": est.at_edge,
+                             "clear": clear_swing(est)}
+            entry.setdefault("spectra", {})[signal] = {"freqs": est.freqs, "power": est.power}
         out["sources"][name] = entry
     if not out["sources"]:
         raise BagError(f"bag {path} holds no tilt, state or Imu samples to analyse")
-    main = next(s for s in ("estimate", "ground_truth", "imu") if s in out["sources"])
+    main = next((s for s in ("estimate", "ground_truth", "imu") if s in out["sources"]), None)
+    if main is None:
+        raise BagError(f"bag {path} holds no tilt, state or Imu samples to analyse")
     out["main_source"] = main
     td0 = out["sources"][main]["theta_dot0"]
     td0 = td0 if math.isfinite(td0) else 0.0
@@ -203,17 +218,41 @@ def analyse_protocol(folder, out_dir, typestore=None, figures: bool = True, incl
     return write_report(runs, errors, out_dir, figures, include_failed)
 
 
-def swing_table(runs, include_failed: bool = False) -> dict:
-    """{condition: {subject: mean swing frequency of the main source's tilt [Hz]}} over the runs
-    that count (counts_in_averages)."""
-    table = {}
+def swing_cells(runs, include_failed: bool = False) -> dict:
+    """{condition: {subject: cell}} of the main source's tilt swing frequency [Hz]: the mean and
+    sd over the repeats that count (ended balanced, unless include_failed, and show a clear
+    swing), with how many runs there were, ended balanced, and showed no clear swing."""
+    cells = {}
     for r in runs:
-        if not counts_in_averages(r, include_failed):
-            continue
-        f = r["sources"][r["main_source"]].get("tilt", {}).get("frequency_hz")
-        if f is not None and math.isfinite(f):
-            table.setdefault(r["scenario"] or "(no scenario)", {}).setdefault(r["subject"] or "-", []).append(f)
-    return {c: {s: float(np.mean(v)) for s, v in sorted(d.items())} for c, d in sorted(table.items())}
+        cond, subj = r["scenario"] or "(no scenario)", r["subject"] or "-"
+        c = cells.setdefault(cond, {}).setdefault(subj, {"runs": 0, "balanced": 0, "no_clear_swing": 0, "values": []})
+        c["runs"] += 1
+        c["balanced"] += r.get("verdict") in (None, "balanced")
+        tilt = r["sources"][r["main_source"]].get("tilt", {})
+        if not tilt.get("clear", False):
+            c["no_clear_swing"] += 1
+        elif counts_in_averages(r, include_failed):
+            c["values"].append(tilt["frequency_hz"])
+    for row in cells.values():
+        for c in row.values():
+            v = np.asarray(c.pop("values"), dtype=float)
+            c["n"] = int(v.size)
+            c["mean_hz"] = float(v.mean()) if v.size else None
+            c["sd_hz"] = float(v.std(ddof=1)) if v.size > 1 else None
+    return {k: dict(sorted(v.items())) for k, v in sorted(cells.items())}
+
+
+def swing_table(runs, include_failed: bool = False) -> dict:
+    """{condition: {subject: mean swing frequency [Hz]}} of the cells that have a value."""
+    return {cond: {s: c["mean_hz"] for s, c in row.items() if c["mean_hz"] is not None}
+            for cond, row in swing_cells(runs, include_failed).items()}
+
+
+def paper_band(condition: str):
+    """The paper's measured swing frequency for a condition [Hz] (low, high), None if it gives none."""
+    if "bump" in condition:
+        return PAPER["bump"]
+    return PAPER["rapid_stop"] if condition == "rapid_stop" else None
 
 
 def write_report(runs, errors, out_dir, figures=True, include_failed=False) -> dict:
@@ -221,15 +260,17 @@ def write_report(runs, errors, out_dir, figures=True, include_failed=False) -> d
     table = swing_table(runs, include_failed)
     flagged = [r["bag"] for r in runs if not counts_in_averages(r)]
     report = {"runs": runs, "errors": errors, "swing_frequency_table_hz": table, "paper_hz": PAPER,
-              "not_balanced": flagged, "averages_include_failed": include_failed}
+              "swing_cells": swing_cells(runs, include_failed), "not_balanced": flagged,
+              "averages_include_failed": include_failed, "min_confidence": MIN_CONFIDENCE}
     if figures:
         from .figures import all_figures
         report["figures"] = all_figures(runs, out_dir)
     for r in runs:                       # spectra go to the figures, not the JSON
         for src in r["sources"].values():
-            src.pop("spectrum", None)
+            src.pop("spectra", None)
     (out_dir / "report.json").write_text(json.dumps(report, indent=1, default=_json), encoding="utf-8")
-    (out_dir / "report.md").write_text(markdown(runs, errors, table, include_failed), encoding="utf-8")
+    (out_dir / "report.md").write_text(markdown(runs, errors, report["swing_cells"], include_failed,
+                                                report.get("figures", [])), encoding="utf-8")
     return report
 
 
@@ -241,20 +282,36 @@ def _json(v):
     raise TypeError(type(v))
 
 
-def markdown(runs, errors, table, include_failed=False) -> str:
+def markdown(runs, errors, cells, include_failed=False, figures=()) -> str:
     lines = ["# Swing frequency and resonance report", ""]
     failed = [r for r in runs if not counts_in_averages(r)]
     if failed:
         lines += [f"**{len(failed)} of {len(runs)} runs did not end balanced** and are "
                   f"{'included in' if include_failed else 'left out of'} the averages: "
                   + "; ".join(f"{_run_name(r)} ({r['verdict_line'] or r['verdict']})" for r in failed), ""]
-    subjects = sorted({s for d in table.values() for s in d})
-    lines += ["## Swing frequency per subject and condition [Hz] (main source: estimator tilt)", "",
+    sources = sorted({SOURCE_NAMES.get(r["main_source"], r["main_source"]) for r in runs})
+    subjects = sorted({s for row in cells.values() for s in row})
+    lines += [f"## Swing frequency per subject and condition [Hz] (main source: {', '.join(sources)})", "",
+              "Mean ± sd over the repeats that ended balanced and show a clear swing (a peak inside the band "
+              f"holding at least {MIN_CONFIDENCE:.0%} of its power); (n / runs, balanced) beneath; the paper's "
+              "measurement beside.", "",
               "| condition | " + " | ".join(subjects) + " | paper |", "|---" * (len(subjects) + 2) + "|"]
-    for cond, row in table.items():
-        paper = ("1.076-1.174" if "bump" in cond else "0.881" if cond == "rapid_stop" else "-")
-        lines.append(f"| {cond} | " + " | ".join(f"{row[s]:.3f}" if s in row else "-" for s in subjects)
-                     + f" | {paper} |")
+    for cond, row in cells.items():
+        band = paper_band(cond)
+        paper = "-" if band is None else (f"{band[0]:.3f}-{band[1]:.3f}" if band[0] != band[1] else f"{band[0]:.3f}")
+        out = []
+        for s in subjects:
+            c = row.get(s)
+            if c is None:
+                out.append("-")
+                continue
+            value = "no clear swing" if c["mean_hz"] is None else (
+                f"{c['mean_hz']:.3f}" + (f" ± {c['sd_hz']:.3f}" if c["sd_hz"] is not None else ""))
+            out.append(f"{value} ({c['n']}/{c['runs']}, {c['balanced']} bal."
+                       + (f", {c['no_clear_swing']} unclear" if c["no_clear_swing"] else "") + ")")
+        lines.append(f"| {cond} | " + " | ".join(out) + f" | {paper} |")
+    if figures:
+        lines += ["", "## Figures", ""] + [f"- [{Path(f).name}]({Path(f).name})" for f in figures]
     lines += ["", "## Margins of the loop that ran (each run's recorded parameters)", ""]
     known = [r for r in runs if r.get("loop_margins")]
     if not known:

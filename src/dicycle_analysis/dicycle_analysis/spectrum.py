@@ -1,14 +1,22 @@
-"""Swing frequency of stamped samples (paper 3.4.1, Figs 9-10): Welch (Hann) spectrum, peak.
+"""Swing frequency of stamped samples (paper 3.4.1, Figs 9-10): Welch (Hann) spectrum, peak,
+and a statistical interval.
 
-* Samples are (stamp [s], value) pairs in any order, with jitter and gaps; they are sorted,
+* Samples are (stamp [s], value) pairs in any order, with jitter and gaps. They are sorted,
   de-duplicated and linearly resampled onto a uniform grid at ``rate`` (default: the median
   sample rate). A gap longer than ``max_gap`` splits the record; the longest piece is used.
-* Welch's method with a Hann window, ``segment`` seconds per segment, 50 % overlap, the mean
-  removed (scipy.signal.welch). The dominant frequency is the largest bin within [f_min,
-  f_max], refined by fitting a parabola through the log power of it and its neighbours (exact
-  for a Gaussian-shaped peak; a Hann-windowed sine is close).
-* Confidence: the share of the band's power within the peak's main lobe (+-2 bins), in [0, 1].
-* Uncertainty: half a bin when the peak is interpolated, one bin at a band edge.
+* Welch's method: a Hann window, ``segment`` seconds per segment, 50 % overlap, the mean removed,
+  and each segment zero-padded to ``PAD`` times its length. The padding interpolates the spectrum
+  (it adds no resolution). The dominant frequency is the largest value in [f_min, f_max],
+  refined by a parabola through the log power of it and its neighbours on the padded grid.
+  Measured: a sine in noise at a 10 s window is found within 0.01 Hz (test_analysis_core.py).
+* ``confidence``: the share of the band's power within the peak's main lobe (+-2 native bins),
+  in [0, 1]. ``at_edge``: no swing inside the band. Either the peak sits on a band edge, or it
+  is the sidelobe of a component just outside the band that is more than 20 dB stronger.
+* ``uncertainty``: the half-width of a 95 % interval from a residual bootstrap. The record is
+  fitted with a sinusoid at the estimate. The residual is resampled in blocks of one swing
+  period, which keeps its colour, and added back to the fit. The frequency is estimated again
+  ``BOOTSTRAP`` times (seeded), and the half-width is the 95th percentile of the |deviations|.
+  Its coverage is tested on synthetic sines in white and coloured noise.
 """
 from __future__ import annotations
 
@@ -23,10 +31,16 @@ class SpectrumError(ValueError):
     """Too few, non-finite or badly stamped samples for a spectrum."""
 
 
+PAD = 8                  # zero-padding factor of each Welch segment
+BOOTSTRAP = 100          # resamples for the interval
+LEVEL = 0.95             # interval coverage
+SIDELOBE = 100.0         # an in-band peak this much weaker than a component just outside is its leakage
+
+
 @dataclass(frozen=True)
 class SwingEstimate:
     frequency: float            # [Hz], NaN when the band holds no peak
-    uncertainty: float          # [Hz]
+    uncertainty: float          # half-width of the 95 % bootstrap interval [Hz]
     confidence: float           # [-]
     peak_power: float           # [unit^2/Hz]
     resolution: float           # bin width [Hz]
@@ -34,6 +48,7 @@ class SwingEstimate:
     samples: int
     freqs: np.ndarray
     power: np.ndarray
+    at_edge: bool = False       # no swing inside the band (peak on an edge, or leakage from outside)
 
 
 def uniform(stamps, values, rate: float | None = None, max_gap: float = 0.5):
@@ -62,31 +77,72 @@ def uniform(stamps, values, rate: float | None = None, max_gap: float = 0.5):
     return grid, np.interp(grid, t, x), fs
 
 
-def swing_frequency(stamps, values, segment: float = 10.0, f_min: float = 0.3, f_max: float = 5.0,
-                    rate: float | None = None, max_gap: float = 0.5) -> SwingEstimate:
-    """The dominant frequency of the samples in [f_min, f_max] Hz (see the module docstring)."""
-    if not (0.0 <= f_min < f_max):
-        raise SpectrumError(f"need 0 <= f_min < f_max [Hz], got {f_min}, {f_max}")
-    grid, x, fs = uniform(stamps, values, rate, max_gap)
-    span = grid[-1] - grid[0]
-    nper = int(min(grid.size, max(8, round(segment * fs))))
-    freqs, power = welch(x, fs=fs, window="hann", nperseg=nper, noverlap=nper // 2, detrend="constant")
-    res = freqs[1] - freqs[0]
+def _peak(x, fs, nper, f_min, f_max):
+    """(frequency, confidence, peak power, at_edge, freqs, power, native resolution) of the
+    zero-padded Welch spectrum of a uniform series x."""
+    freqs, power = welch(x, fs=fs, window="hann", nperseg=nper, noverlap=nper // 2, nfft=nper * PAD,
+                         detrend="constant")
+    native = fs / nper
     band = np.flatnonzero((freqs >= f_min) & (freqs <= f_max))
     if band.size == 0 or not np.any(power[band] > 0.0):
-        return SwingEstimate(math.nan, math.nan, 0.0, 0.0, res, span, grid.size, freqs, power)
+        return math.nan, 0.0, 0.0, False, freqs, power, native
     k = band[np.argmax(power[band])]
-    freq, unc = freqs[k], res
-    if band[0] < k < band[-1] and min(power[k - 1], power[k + 1]) > 0.0:
+    # no swing inside the band: the largest value sits on an edge, or it is a sidelobe of a much
+    # stronger component just outside (a Hann sidelobe is at least 31 dB down; 20 dB is asked)
+    near = (((freqs < f_min) & (freqs >= max(f_min - 4 * native, native)))
+            | ((freqs > f_max) & (freqs <= f_max + 4 * native)))
+    at_edge = k in (band[0], band[-1]) or bool(near.any() and power[near].max() > SIDELOBE * power[k])
+    freq = freqs[k]
+    if not at_edge and min(power[k - 1], power[k + 1]) > 0.0:
         a, b, c = np.log(power[k - 1]), np.log(power[k]), np.log(power[k + 1])
         denom = a - 2 * b + c
         if denom < 0.0:
-            freq = freqs[k] + 0.5 * (a - c) / denom * res
-            unc = 0.5 * res
-    lobe = power[max(band[0], k - 2):min(band[-1], k + 2) + 1].sum()
-    confidence = float(lobe / power[band].sum())
-    return SwingEstimate(float(freq), float(unc), confidence, float(power[k]), float(res), float(span),
-                         int(grid.size), freqs, power)
+            freq = freqs[k] + 0.5 * (a - c) / denom * (freqs[1] - freqs[0])
+    lobe = (freqs >= freq - 2 * native) & (freqs <= freq + 2 * native) & (freqs >= f_min) & (freqs <= f_max)
+    confidence = float(power[lobe].sum() / power[band].sum())
+    return float(freq), confidence, float(power[k]), bool(at_edge), freqs, power, native
+
+
+def bootstrap_halfwidth(grid, x, fs, nper, f_min, f_max, freq, seed=0, n=BOOTSTRAP, level=LEVEL) -> float:
+    """Half-width [Hz] of the `level` interval of the frequency by a residual block bootstrap
+    (module docstring)."""
+    t = grid - grid[0]
+    w = 2 * math.pi * freq
+    basis = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
+    coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+    fit = basis @ coef
+    resid = x - fit
+    block = max(4, int(round(fs / freq)))
+    nblocks = int(math.ceil(x.size / block))
+    rng = np.random.default_rng(seed)
+    starts_max = max(1, x.size - block)
+    dev = []
+    for _ in range(n):
+        starts = rng.integers(0, starts_max, nblocks)
+        r = np.concatenate([resid[s:s + block] for s in starts])[:x.size]
+        f_b = _peak(fit + r, fs, nper, f_min, f_max)[0]
+        if math.isfinite(f_b):
+            dev.append(abs(f_b - freq))
+    return float(np.quantile(dev, level)) if dev else math.nan
+
+
+def swing_frequency(stamps, values, segment: float = 10.0, f_min: float = 0.3, f_max: float = 5.0,
+                    rate: float | None = None, max_gap: float = 0.5, bootstrap: int = BOOTSTRAP) -> SwingEstimate:
+    """The dominant frequency of the samples in [f_min, f_max] Hz with its 95 % interval (see the
+    module docstring); bootstrap = 0 skips the interval (uncertainty NaN)."""
+    if not (0.0 <= f_min < f_max):
+        raise SpectrumError(f"need 0 <= f_min < f_max [Hz], got {f_min}, {f_max}")
+    grid, x, fs = uniform(stamps, values, rate, max_gap)
+    if f_max > fs / 2:
+        f_max = fs / 2                        # nothing above Nyquist can be seen
+    span = grid[-1] - grid[0]
+    nper = int(min(grid.size, max(8, round(segment * fs))))
+    freq, confidence, peak_power, at_edge, freqs, power, res = _peak(x - x.mean(), fs, nper, f_min, f_max)
+    unc = math.nan
+    if math.isfinite(freq) and not at_edge and bootstrap > 0:
+        unc = bootstrap_halfwidth(grid, x - x.mean(), fs, nper, f_min, f_max, freq, n=bootstrap)
+    return SwingEstimate(freq, unc, confidence, peak_power, float(res), float(span), int(grid.size),
+                         freqs, power, at_edge)
 
 
 def derivative(t, x):
