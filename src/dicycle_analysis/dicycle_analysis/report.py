@@ -293,7 +293,7 @@ def markdown(runs, errors, cells, include_failed=False, figures=()) -> str:
     subjects = sorted({s for row in cells.values() for s in row})
     lines += [f"## Swing frequency per subject and condition [Hz] (main source: {', '.join(sources)})", "",
               "Mean ± sd over the repeats that ended balanced and show a clear swing (a peak inside the band "
-              f"holding at least {MIN_CONFIDENCE:.0%} of its power); (n / runs, balanced) beneath; the paper's "
+              f"holding at least {MIN_CONFIDENCE:.0%} of its power); in parentheses: repeats averaged / runs, runs that ended balanced; the paper's "
               "measurement beside.", "",
               "| condition | " + " | ".join(subjects) + " | paper |", "|---" * (len(subjects) + 2) + "|"]
     for cond, row in cells.items():
