@@ -44,8 +44,10 @@ def plant_default(name: str) -> float:
     return float(next(iter(doc.values()))["ros__parameters"][name])
 
 
-def overrides(subject: str, condition: str, repeat: int):
-    """(seed, duration, {node: {name: value}}, variability draws) of one experiment."""
+def overrides(subject: str, condition: str, repeat: int, base: dict | None = None):
+    """(seed, duration, {node: {name: value}}, variability draws) of one experiment; `base`
+    ({node: {name: value}}, e.g. calibrated values) goes over the scenario, and the repeat's
+    variability is drawn around the resulting value (the package default where none is set)."""
     if subject not in SUBJECTS:
         raise ValueError(f"subject must be one of {SUBJECTS}, got {subject!r}")
     if condition not in CONDITIONS:
@@ -57,13 +59,14 @@ def overrides(subject: str, condition: str, repeat: int):
     seed = seed_of(subject, condition, repeat)
     rng = np.random.default_rng(seed)
     params = {}
-    for src in (common, scen):
+    for src in (common, scen, base or {}):
         for node in ("plant", "controller", "estimator", "frame_imu", "rider_imu"):
             params.setdefault(node, {}).update(src.get(node, {}))
     params["plant"]["rider"] = subject
     draws = {}
     for name, spread in sorted(common.get("variability", {}).items()):
-        draws[name] = plant_default(name) * (1.0 + rng.uniform(-spread, spread))
+        centre = float(params["plant"].get(name, plant_default(name)))
+        draws[name] = centre * (1.0 + rng.uniform(-spread, spread))
         params["plant"][name] = draws[name]
     return seed, float(scen.get("duration", 12.0)), params, draws, scen.get("description", "")
 
@@ -91,8 +94,9 @@ def outcome(run_dir: str, code: int) -> dict:
     return out
 
 
-def run(subject, condition, repeat, out, duration=None, storage="mcap", single_process=False, env=None) -> dict:
-    seed, scen_duration, params, draws, description = overrides(subject, condition, repeat)
+def run(subject, condition, repeat, out, duration=None, storage="mcap", single_process=False, env=None,
+        base=None) -> dict:
+    seed, scen_duration, params, draws, description = overrides(subject, condition, repeat, base)
     duration = scen_duration if duration is None else duration
     run_dir = os.path.join(out, f"{subject}_{condition}_r{repeat}")
     bag = os.path.join(run_dir, "bag")

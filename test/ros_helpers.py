@@ -5,7 +5,10 @@ import contextlib
 import os
 import signal
 import subprocess
+import sys
 import time
+
+import pytest
 
 from conftest import ROOT
 
@@ -61,3 +64,24 @@ def drain(node, received, quiet: float = 0.1, timeout: float = 5.0) -> None:
         rclpy.spin_once(node, timeout_sec=0.02)
         if received() != count:
             count, since = received(), time.monotonic()
+
+
+GRAPH = os.path.join(ROOT, "scripts", "graph.py")
+
+
+def graph_process(run_dir, *args, env=None):
+    """scripts/graph.py as a user runs it (with --state-csv), output captured."""
+    return subprocess.Popen([sys.executable, GRAPH, "--run-dir", str(run_dir), "--state-csv", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            env=env)
+
+
+def finish(proc, timeout):
+    """(exit code, output) of a graph process; a graph still running after `timeout` s fails the test."""
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGINT)
+        out, _ = proc.communicate(timeout=15)
+        pytest.fail(f"graph did not finish in {timeout} s:\n{out}")
+    return proc.returncode, out

@@ -3,9 +3,7 @@ import csv
 import json
 import math
 import os
-import signal
 import subprocess
-import sys
 import time
 
 import pytest
@@ -14,10 +12,8 @@ from dicycle_msgs.msg import ControllerStatus, PlantState, TiltEstimate, WheelTo
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from conftest import ROOT
-from ros_helpers import drain, node_process, spin_until
+from ros_helpers import drain, finish, graph_process, node_process, spin_until
 
-GRAPH = os.path.join(ROOT, "scripts", "graph.py")
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -33,18 +29,7 @@ def ros():
 
 
 def graph(run_dir, *args):
-    return subprocess.Popen([sys.executable, GRAPH, "--run-dir", str(run_dir), "--state-csv", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
-
-
-def finish(proc, timeout):
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGINT)
-        out, _ = proc.communicate(timeout=15)
-        pytest.fail(f"graph did not finish in {timeout} s:\n{out}")
-    return proc.returncode, out
+    return graph_process(run_dir, *args)
 
 
 def rows(run_dir):

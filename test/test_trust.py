@@ -16,12 +16,10 @@ from dicycle_msgs.msg import PlantState, RiderTorque, WheelTorque
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from conftest import ROOT
-from ros_helpers import executable, node_process, spin_until
+from ros_helpers import executable, finish, graph_process, node_process, spin_until
 
 from dicycle_analysis.bags import custom_data, read_messages
 
-GRAPH = os.path.join(ROOT, "scripts", "graph.py")
 QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 NS = 1_000_000_000
 
@@ -39,19 +37,7 @@ def graph(run_dir, *args, domain_offset=0):
     env = dict(os.environ)
     if domain_offset:
         env["ROS_DOMAIN_ID"] = str(1 + (int(os.environ["ROS_DOMAIN_ID"]) - 1 + domain_offset) % 100)
-    return subprocess.Popen([sys.executable, GRAPH, "--run-dir", str(run_dir), "--state-csv", *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
-                            env=env)
-
-
-def finish(proc, timeout):
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGINT)
-        out, _ = proc.communicate(timeout=15)
-        pytest.fail(f"graph did not finish in {timeout} s:\n{out}")
-    return proc.returncode, out
+    return graph_process(run_dir, *args, env=env)
 
 
 def run_graph(run_dir, *args, timeout=180):
