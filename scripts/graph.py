@@ -582,6 +582,8 @@ def main(argv=None) -> int:
     print(f"[graph] {'stopped by signal' if stop.signal is not None else f'exit code {outcome.exit_code}'} "
           f"after {wall:.1f} s wall{rate}; logs in {run_dir}: {', '.join(os.path.basename(p) for p in logs)}",
           flush=True)
+    for note in (outcome.plant or {}).get("notes", []):
+        print(f"[graph] note: {note}", flush=True)
     print(f"[graph] verdict: {outcome.line} (exit code {outcome.exit_code})", flush=True)
     return outcome.exit_code
 

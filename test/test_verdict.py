@@ -102,3 +102,17 @@ def test_deadlines_count_on_time_late_and_missed_periods():
 def test_verdicts_have_their_documented_exit_codes(kind, code, head):
     v = Verdict(kind, 2.0, "why")
     assert v.exit_code == code and v.line.startswith(head) and v.line.endswith(": why")
+
+
+@pytest.mark.parametrize("terrain, x_range, noted", [
+    ("bump", (0.0, 0.64), True),          # the default experiment holds station before the bump
+    ("bump", (0.0, 2.0), False),          # it rode onto the bump
+    ("bump", (3.0, 4.0), True),           # it started past the bump
+    ("flat", (0.0, 0.64), False),
+])
+def test_a_bump_never_reached_is_said(terrain, x_range, noted):
+    from dicycle_plant.verdict import terrain_note
+    note = terrain_note(terrain, 1.5, 1.2, x_range)
+    assert (note is not None) == noted
+    if noted:
+        assert "never reached" in note and "[1.50, 2.70] m" in note

@@ -14,12 +14,10 @@ import json
 import math
 import sys
 
-import rclpy
 from dicycle_msgs.msg import PlantState, ResonanceMargin, SwingFrequency, TiltEstimate
-from dicycle_plant.executors import spin
+from dicycle_plant.node_main import run_node
 from dicycle_plant.params import ParameterError
 from dicycle_plant.ros_params import declare_from_table, package_defaults, refuse_live_changes
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Imu
@@ -171,22 +169,7 @@ def margin_message(loop, paper, header, parameters_source: str, source: str) -> 
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = AnalysisNode()
-        spin(node)
-    except ParameterError as err:
-        print(f"analysis: bad parameter: {err}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("analysis", AnalysisNode, args=args)
 
 
 if __name__ == "__main__":

@@ -19,15 +19,13 @@ import math
 import sys
 import time
 
-import rclpy
 from dicycle_msgs.msg import ControllerStatus, RiderTorque, TiltEstimate, WheelTorque
 from dicycle_plant.output_gate import OutputGate, parse_wait_readers
 from dicycle_plant.params import ParameterError
 from dicycle_plant.pairing import StampPairing
 from dicycle_plant.ros_params import declare_from_table, package_defaults
 from rcl_interfaces.msg import SetParametersResult
-from dicycle_plant.executors import spin
-from rclpy.executors import ExternalShutdownException
+from dicycle_plant.node_main import run_node
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -220,22 +218,7 @@ class ControllerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = ControllerNode()
-        spin(node)
-    except ParameterError as err:
-        print(f"controller: bad parameter: {err}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("controller", ControllerNode, args=args)
 
 
 if __name__ == "__main__":

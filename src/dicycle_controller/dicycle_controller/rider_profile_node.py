@@ -10,12 +10,10 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from dicycle_msgs.msg import RiderTorque
-from dicycle_plant.executors import spin
+from dicycle_plant.node_main import run_node
 from dicycle_plant.params import ParameterError
 from dicycle_plant.ros_params import declare_from_table, package_defaults, refuse_live_changes
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -61,22 +59,7 @@ class RiderProfileNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = RiderProfileNode()
-        spin(node)
-    except ParameterError as err:
-        print(f"rider_profile: bad parameter: {err}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("rider_profile", RiderProfileNode, args=args)
 
 
 if __name__ == "__main__":

@@ -8,13 +8,11 @@ from __future__ import annotations
 
 import sys
 
-import rclpy
 from dicycle_msgs.msg import PlantState, WheelTorque
 from dicycle_plant.params import ParameterError
 from dicycle_plant.ros_params import declare_from_table, package_defaults
 from dicycle_plant.summary import StateCsvWriter
-from dicycle_plant.executors import spin
-from rclpy.executors import ExternalShutdownException
+from dicycle_plant.node_main import run_node
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -74,23 +72,7 @@ class ScriptedTorqueNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = ScriptedTorqueNode()
-        spin(node)
-    except ParameterError as err:
-        print(f"scripted_torque: bad parameter: {err}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("scripted_torque", ScriptedTorqueNode, close=lambda node: node.close(), args=args)
 
 
 if __name__ == "__main__":

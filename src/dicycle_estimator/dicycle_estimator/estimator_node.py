@@ -15,22 +15,18 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from dicycle_msgs.msg import TiltEstimate
-from dicycle_plant.executors import spin
-from rclpy.executors import ExternalShutdownException
+from dicycle_plant.node_main import run_node
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState
 
 from dicycle_plant.output_gate import OutputGate, parse_wait_readers
-from dicycle_plant.params import ParameterError
 from dicycle_plant.pairing import StampPairing
 from dicycle_plant.ros_params import declare_from_table, refuse_live_changes
 
 from .config import ESTIMATOR_PARAMETERS, SENSOR_PARAMETERS, EstimatorConfig
 from .defaults import node_defaults
-from .sensors import SensorError
 from .tracker import NS, TiltTracker, pitch_orientation
 
 UNESTIMATED_ANGLE_VARIANCE = 1e6   # roll and yaw are not estimated [rad^2]
@@ -161,22 +157,7 @@ class EstimatorNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = EstimatorNode()
-        spin(node)
-    except (ParameterError, SensorError) as err:
-        print(f"estimator: bad parameter: {err}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("estimator", EstimatorNode, args=args)
 
 
 if __name__ == "__main__":

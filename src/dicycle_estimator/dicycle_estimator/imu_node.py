@@ -13,16 +13,13 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-import rclpy
 from dicycle_msgs.msg import PlantState
-from dicycle_plant.executors import spin
-from rclpy.executors import ExternalShutdownException
+from dicycle_plant.node_main import run_node
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
 from dicycle_plant.output_gate import OutputGate
-from dicycle_plant.params import ParameterError
 from dicycle_plant.ros_params import declare_from_table, refuse_live_changes
 
 from .config import IMU_PARAMETERS, SENSOR_PARAMETERS, ImuNodeConfig
@@ -108,22 +105,7 @@ class ImuNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = ImuNode()
-        spin(node)
-    except (ParameterError, SensorError) as err:
-        print(f"imu: bad parameter: {err}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("imu", ImuNode, args=args)
 
 
 if __name__ == "__main__":

@@ -14,25 +14,23 @@ from collections import OrderedDict, deque
 
 import numpy as np
 
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dicycle_msgs.msg import PlantState, RiderTorque, WheelTorque
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from .config import PARAMETERS, PlantConfig
-from .executors import spin
+from .node_main import run_node
 from .loop import NS, PlantLoop
 from .output_gate import OutputGate, parse_wait_readers
 from .params import ParameterError
 from .ros_params import declare_from_table, package_defaults, refuse_live_changes
 from .simulation import SimulationError
 from .summary import StateCsvWriter
-from .verdict import ACTIVE_STATES, SAFE_STATES, Deadlines, Verdict, fall_reason, state_name
+from .verdict import ACTIVE_STATES, SAFE_STATES, Deadlines, Verdict, fall_reason, state_name, terrain_note
 
 
 # Latencies count from t = 1 s: before it the estimator and the controller wait for their first
@@ -74,6 +72,8 @@ class PlantNode(Node):
         self.verdict = None                    # how the run ended (verdict.Verdict)
         self.last_controller_state = None      # controller_state of the last accepted command
         self.was_active = False                # a command came from BALANCING or PUSHBACK
+        x0 = self.loop.sim.outputs()["contact_x"]
+        self.x_range = (x0, x0)                # wheel-ground contact abscissa seen [m]
         self._published_wall = OrderedDict()    # stamp_ns -> wall time of its first publish
         self.latencies = deque(maxlen=100_000)  # state publish -> wheel torque of that stamp [s], t >= 1 s
         self.deadlines = Deadlines()            # realtime: periods on their own torque, late, missed
@@ -179,7 +179,9 @@ class PlantNode(Node):
             self.get_logger().error(f"simulation stopped: {err}")
             return
         self._publish_state()
-        fall = fall_reason(self.loop.sim.outputs(), self.loop.params, self.cfg.fall_angle)
+        outputs = self.loop.sim.outputs()
+        self.x_range = (min(self.x_range[0], outputs["contact_x"]), max(self.x_range[1], outputs["contact_x"]))
+        fall = fall_reason(outputs, self.loop.params, self.cfg.fall_angle)
         if fall:
             self._end("fell", fall)
         elif self.loop.done:
@@ -317,7 +319,10 @@ class PlantNode(Node):
                "wheel_commands": {"accepted": c.wheel.accepted, "rejected": dict(c.wheel.rejected)},
                "rider_commands": {"accepted": c.rider.accepted, "rejected": dict(c.rider.rejected)},
                "wheel_torque_timeouts": c.wheel_timeouts, "rider_torque_timeouts": c.rider_timeouts,
-               "last_controller_state": self.last_controller_state, "internal_error": self.failed}
+               "last_controller_state": self.last_controller_state, "internal_error": self.failed,
+               "contact_x_range_m": list(self.x_range)}
+        note = terrain_note(self.cfg.terrain, self.cfg.bump_start, self.cfg.bump_length, self.x_range)
+        out["notes"] = [note] if note else []
         if self.lockstep:
             lat = sorted(x * 1e3 for x in self.latencies)
             out["deadlines"] = {"periods": self.loop.k, "on_time": self.loop.k, "late": 0, "missed": 0,
@@ -365,34 +370,27 @@ class PlantNode(Node):
         self.diag_pub.publish(arr)
 
 
+def finish(node: PlantNode, stopped: bool) -> int:
+    """After the run: stop taking commands, hand over the final state, write and say the verdict;
+    the exit code is the verdict's (docs/verdicts.md). Stopped by a signal: 0, no verdict."""
+    if stopped and not node.done:
+        return 0
+    node.stop_taking_commands()
+    node._publish_diagnostics()
+    if not node.failed:
+        node.flush_outputs()
+        node.get_logger().info(node.finish_summary())
+    result = node.result()
+    node.write_result()
+    for note in result["notes"]:
+        node.get_logger().warn(note)
+    node.get_logger().info(f"verdict: {result['verdict_line']} (exit code {result['exit_code']})")
+    return result["exit_code"]
+
+
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = PlantNode()
-        spin(node, until=lambda: node.done)
-        node.stop_taking_commands()
-        node._publish_diagnostics()
-        if not node.failed:
-            node.flush_outputs()
-            node.get_logger().info(node.finish_summary())
-        result = node.result()
-        node.write_result()
-        node.get_logger().info(f"verdict: {result['verdict_line']} (exit code {result['exit_code']})")
-        code = result["exit_code"]
-    except ParameterError as err:
-        print(f"plant: bad parameter: {err}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            if node.csv:
-                node.csv.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node("plant", PlantNode, until=lambda node: node.done, finish=finish,
+                    close=lambda node: node.csv and node.csv.close(), args=args)
 
 
 if __name__ == "__main__":

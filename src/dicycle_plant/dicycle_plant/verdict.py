@@ -140,3 +140,13 @@ def _quantile(sorted_values, q):
     lo = math.floor(pos)
     hi = min(lo + 1, len(sorted_values) - 1)
     return sorted_values[lo] + (sorted_values[hi] - sorted_values[lo]) * (pos - lo)
+
+
+def terrain_note(terrain: str, bump_start: float, bump_length: float, x_range) -> str | None:
+    """A run on a bump whose wheel never reached it says so (it was a flat-ground run)."""
+    lo, hi = x_range
+    if terrain != "bump" or hi >= bump_start and lo <= bump_start + bump_length:
+        return None
+    return (f"terrain 'bump' never reached: the wheel stayed in [{lo:.2f}, {hi:.2f}] m, the bump spans "
+            f"[{bump_start:.2f}, {bump_start + bump_length:.2f}] m; this run was on flat ground "
+            "(ride there: a rider_schedule, an initial_speed or a closer bump_start)")
