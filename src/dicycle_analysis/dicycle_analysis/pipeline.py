@@ -24,7 +24,7 @@ from dicycle_plant.model import FullModelParams, SimplifiedModelParams
 from dicycle_plant.defaults import package_defaults
 
 from .resonance import PendulumTerms, margins
-from .spectrum import derivative, swing_frequency
+from .spectrum import BOOTSTRAP, derivative, swing_frequency
 
 SIGNALS = ("tilt", "tilt_rate", "tilt_accel")
 SOURCES = {"dicycle_msgs/msg/TiltEstimate": "estimate", "dicycle_msgs/msg/PlantState": "ground_truth",
@@ -116,7 +116,8 @@ class SwingAnalyzer:
         arr = np.array(self.samples, dtype=float).reshape(-1, 3)
         return arr[:, 0], arr[:, 1], arr[:, 2]
 
-    def estimate(self, signal: str = "tilt"):
+    def estimate(self, signal: str = "tilt", bootstrap: int = BOOTSTRAP):
+        """The swing frequency of one signal; bootstrap = 0 skips its interval (uncertainty NaN)."""
         if signal not in SIGNALS:
             raise ValueError(f"signal must be one of {SIGNALS}, got {signal!r}")
         t, x, rate = self.arrays()
@@ -126,7 +127,7 @@ class SwingAnalyzer:
             y = rate if np.isfinite(rate).all() else derivative(t, x)
             if signal == "tilt_accel":
                 y = derivative(t, y)
-        return swing_frequency(t, y, self.segment, self.f_min, self.f_max)
+        return swing_frequency(t, y, self.segment, self.f_min, self.f_max, bootstrap=bootstrap)
 
 
 def pendulum_terms(plant_params: dict | None = None) -> PendulumTerms:

@@ -22,7 +22,7 @@ from dicycle_plant.params import GRAVITY
 from .closed_loop import as_dict as loop_dict
 from .closed_loop import loop_margins
 from .resonance import inverse_region, margins, response_gain
-from .spectrum import SpectrumError
+from .spectrum import BOOTSTRAP, SpectrumError
 
 PAPER = {"bump": (1.076, 1.174), "rapid_stop": (0.881, 0.881)}
 SOURCE_NAMES = {"estimate": "estimator tilt", "ground_truth": "ground-truth pitch", "imu": "IMU tilt"}
@@ -109,8 +109,12 @@ def analyse_bag(path, typestore=None) -> dict:
             entry.update({"tilt_range_deg": float(np.degrees(x.max() - x.min())),
                           "theta_dot0": rate_at_zero_crossings(t, x, r)})
         for signal in (("tilt",) if name == "drive" else ("tilt", "tilt_rate", "tilt_accel")):
+            # the bootstrap interval for the number the tables use (the main source's tilt) only:
+            # 100 resamples for each of 13 spectra made the analysis 7x a bare read of the bags
+            interval = signal == "tilt" and name == next(
+                (s for s in ("estimate", "ground_truth", "imu") if len(analyzers[s].samples) >= 16), None)
             try:
-                est = analyzer.estimate(signal)
+                est = analyzer.estimate(signal, bootstrap=BOOTSTRAP if interval else 0)
             except SpectrumError as err:
                 entry[signal] = {"error": str(err)}
                 continue
