@@ -135,8 +135,12 @@ def main(argv=None) -> int:
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--single-process", action="store_true")
     args = parser.parse_args(argv)
-    entry = run(args.subject, args.condition, args.repeat, args.out, args.duration, args.storage,
-                args.single_process)
+    try:
+        entry = run(args.subject, args.condition, args.repeat, args.out, args.duration, args.storage,
+                    args.single_process)
+    except FileExistsError as err:
+        print(f"experiment: {err}", file=sys.stderr)
+        return 2
     print(json.dumps(entry))
     return entry["outcome"]["exit_code"] if not entry["outcome"]["completed"] and entry["outcome"]["exit_code"] else (0 if entry["outcome"]["completed"] else 1)
 
