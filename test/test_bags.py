@@ -160,19 +160,22 @@ def test_the_player_waits_for_its_subscribers_by_default_and_replays_every_messa
     _, bag = recorded
     from dicycle_msgs.msg import PlantState
     got = []
-    node = Node("state_collector")
+    # a namespace of its own: no reader of another test (or its remains) can stand in for this one
+    node = Node("state_collector", namespace="/waits_test")
     node.create_subscription(PlantState, "state", got.append, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     try:
         proc = subprocess.Popen([executable("dicycle_analysis", "player"), "--ros-args", "-p", f"bag_path:={bag}",
-                                 "-p", "topics:=/state", "-p", "rate:=0"],
+                                 "-p", "topics:=/state", "-p", "rate:=0", "-r", "__ns:=/waits_test"],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         assert spin_until(node, lambda: proc.poll() is not None, timeout=60.0)
-        spin_until(node, lambda: len(got) >= PERIODS + 1, timeout=5.0)
+        recorded = len(list(read_messages(bag, ["/state"])))   # a re-sent waiting state is recorded too
+        assert recorded >= PERIODS + 1
+        spin_until(node, lambda: len(got) >= recorded, timeout=5.0)
         out = proc.communicate()[0]
     finally:
         node.destroy_node()
     assert proc.returncode == 0, out
-    assert len(got) == PERIODS + 1, (len(got), out)
+    assert len(got) == recorded, (len(got), recorded, out)
 
 
 def test_player_refuses_a_corrupt_bag_and_replays_what_a_truncated_one_still_holds(recorded, tmp_path):
@@ -287,3 +290,16 @@ def test_the_recorder_killed_with_sigkill_loses_nothing_older_than_its_flush_per
         node.destroy_node()
     messages, _ = salvage(bag)
     assert sorted(header_stamp_ns(m.raw) for m in messages) == [k * 1_000_000_000 for k in range(100)]
+
+
+def test_the_player_refuses_a_ros1_bag_with_how_to_convert_it():
+    """A rosbag1 bag (a real device's, ../shared/outside_data) replayed as it is would put ROS 1
+    bytes on ROS 2 topics; the player refuses it (exit 2) and says how to convert it."""
+    from conftest import SHARED
+    bag = os.path.join(SHARED, "outside_data", "imu_tools_sparkfun_razor.bag")
+    if not os.path.exists(bag):
+        pytest.skip(f"{bag} is absent (shared outside data not mounted)")
+    out = subprocess.run([executable("dicycle_analysis", "player"), "--ros-args", "-p", f"bag_path:={bag}"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "ROS 1 bag" in out.stderr and "rosbags-convert" in out.stderr

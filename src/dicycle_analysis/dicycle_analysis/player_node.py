@@ -40,6 +40,22 @@ PARAMETERS = {
 }
 
 
+ROS1_MAGIC = b"#ROSBAG V2.0"
+
+
+def refuse_ros1(path) -> None:
+    """A rosbag1 file holds ROS 1 serialised messages: replayed onto ROS 2 topics, no subscriber
+    could decode one (the player used to say "published 595 messages" and exit 0)."""
+    if os.path.isfile(path):
+        with open(path, "rb") as fh:
+            ros1 = fh.read(len(ROS1_MAGIC)) == ROS1_MAGIC
+        if ros1:
+            raise ParameterError(
+                f"{path} is a ROS 1 bag (rosbag1): its messages are ROS 1 bytes that no ROS 2 subscriber can "
+                f"decode. Convert it first: rosbags-convert --src {path} --dst DIR, then bag_path:=DIR "
+                "(scripts/analyse.py reads it as it is)")
+
+
 def load_messages(path, topics, log):
     """All messages of the selection, in stamp order; a damaged bag yields what is readable."""
     try:
@@ -66,6 +82,7 @@ class PlayerNode(Node):
         self.v = v
         if not v["bag_path"]:
             raise ParameterError("bag_path must name a bag folder")
+        refuse_ros1(v["bag_path"])
         topics = [t.strip() for t in v["topics"].split(",") if t.strip()] or None
         try:
             self.messages, self.damage = load_messages(v["bag_path"], topics, self.get_logger().error)
