@@ -55,7 +55,7 @@ def swing(values: dict, subject: str):
     """(damped frequency [Hz], damping ratio, stable) of the subject's loop at these values."""
     from dicycle_analysis.closed_loop import loop_margins
     plant = {**scenario_plant(subject), **{k: values[k] for k in RIDER}}
-    m = loop_margins(plant, {"k1": values["k1"], "k3": values["k3"], "k4": 0.0})
+    m = loop_margins(plant, {"k1": values["k1"], "k3": values["k3"], "k4": 0.0}, with_frf=False)
     if m.swing is None:
         return float("nan"), float("nan"), False
     return m.swing.damped_frequency, m.swing.damping_ratio, m.stable

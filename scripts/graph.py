@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import ctypes
 import difflib
+import functools
 import json
 import os
 import secrets
@@ -111,7 +112,12 @@ def parse_override(text: str):
 
 def node_defaults(spec: NodeSpec) -> dict:
     """The node's declared parameters with their defaults: its package config files merged
-    (the files the node itself reads; src/<package>/config/)."""
+    (the files the node itself reads; src/<package>/config/). A copy of a cached read."""
+    return dict(_node_defaults(spec))
+
+
+@functools.lru_cache(maxsize=None)
+def _node_defaults(spec: NodeSpec) -> dict:
     merged = {"use_sim_time": False}
     for fname in spec.defaults:
         with open(os.path.join(ROOT, "src", spec.package, "config", fname), encoding="utf-8") as fh:

@@ -5,6 +5,7 @@ import csv
 import json
 import math
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -53,14 +54,40 @@ def rows(run_dir):
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
 
 
-def wait_for(condition, timeout, what):
-    """Poll `condition` every 20 ms until it holds or `timeout` s [wall] passed."""
+def wait_for_rows(proc, run_dir, rows, timeout):
+    """Block on the graph process until its state.csv holds `rows` rows: each wait is on the
+    process itself (20 ms at most), so a graph that ends early fails the test at once."""
     deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return
-        time.sleep(0.02)
-    pytest.fail(f"timed out after {timeout} s waiting for {what}")
+    while state_rows(run_dir) <= rows:
+        try:
+            proc.wait(timeout=0.02)
+        except subprocess.TimeoutExpired:
+            if time.monotonic() > deadline:
+                pytest.fail(f"timed out after {timeout} s waiting for {rows} periods")
+            continue
+        pytest.fail(f"the graph ended (exit {proc.returncode}) before {rows} periods:\n{proc.communicate()[0]}")
+
+
+def wait_exited(pids, timeout) -> list:
+    """Wait on pidfds until every process has exited (a zombie has); the pids still running
+    after `timeout` s [wall]."""
+    fds = {}
+    for pid in pids:
+        try:
+            fds[os.pidfd_open(pid)] = pid
+        except ProcessLookupError:
+            pass                                    # already reaped
+    deadline = time.monotonic() + timeout
+    try:
+        while fds and time.monotonic() < deadline:
+            ready, _, _ = select.select(list(fds), [], [], max(0.0, deadline - time.monotonic()))
+            for fd in ready:
+                os.close(fd)
+                fds.pop(fd)
+        return [fds[fd] for fd in fds]
+    finally:
+        for fd in fds:
+            os.close(fd)
 
 
 def state_rows(run_dir) -> int:
@@ -104,7 +131,7 @@ def test_a_normal_end_is_balanced_with_no_error_in_any_log(tmp_path):
 def test_a_killed_node_ends_a_lockstep_run_within_2_s_naming_it(tmp_path, victim, domain_offset):
     proc = graph(tmp_path, "--duration", "120", domain_offset=domain_offset)
     try:
-        wait_for(lambda: state_rows(tmp_path) > 200, 120, "200 periods")
+        wait_for_rows(proc, tmp_path, 200, 120)
         pids = json.loads((tmp_path / "pids.json").read_text())
         os.kill(pids[victim], signal.SIGKILL)
         killed = time.monotonic()
@@ -146,13 +173,13 @@ def test_typos_and_wrong_types_are_errors_and_integers_pass_for_floats(tmp_path)
 
 def test_a_sigkilled_launcher_leaves_no_node_process(tmp_path):
     proc = graph(tmp_path, "--duration", "120", "--record", str(tmp_path / "bag"), domain_offset=43)
-    wait_for(lambda: state_rows(tmp_path) > 100, 120, "100 periods")
+    wait_for_rows(proc, tmp_path, 100, 120)
     pids = json.loads((tmp_path / "pids.json").read_text())
     os.kill(proc.pid, signal.SIGKILL)
     proc.communicate(timeout=10)
-    wait_for(lambda: not any(alive(p) for p in pids.values()), 10, "every node to die with the launcher")
+    assert wait_exited(pids.values(), 10) == [], "nodes outlived the launcher"
     # the recorder got SIGTERM, not SIGKILL: the bag was closed with what it had
-    wait_for(lambda: (tmp_path / "bag" / "metadata.yaml").exists(), 10, "the bag's metadata")
+    assert (tmp_path / "bag" / "metadata.yaml").exists()
     assert len([m for m in read_messages(tmp_path / "bag", ["/state"])]) >= 100
 
 
@@ -306,7 +333,7 @@ def sockets_of(pids):
 def test_no_node_binds_a_socket_beyond_loopback(tmp_path):
     proc = graph(tmp_path, "--duration", "120", "--record", str(tmp_path / "bag"))
     try:
-        wait_for(lambda: state_rows(tmp_path) > 100, 120, "100 periods")
+        wait_for_rows(proc, tmp_path, 100, 120)
         pids = json.loads((tmp_path / "pids.json").read_text()).values()
         found = sockets_of(pids)
     finally:

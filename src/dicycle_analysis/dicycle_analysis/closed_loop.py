@@ -219,14 +219,16 @@ def swing_mode(loop: Loop, poles, vecs) -> Mode | None:
     return None if best is None else modes_of([best])[0]
 
 
-def loop_margins(plant_params=None, controller_params=None, pade_order: int = 4) -> LoopMargins:
+def loop_margins(plant_params=None, controller_params=None, pade_order: int = 4, with_frf: bool = True) -> LoopMargins:
+    """The loop's margins; with_frf = False skips the frequency-response peak (NaN), which is
+    most of the cost, for callers that need the poles only (scripts/calibrate.py's fit)."""
     loop, cfg, ctl, gains, rider = build_loop(plant_params, controller_params, pade_order)
     poles, vecs = np.linalg.eig(loop.a)
     tol = 1e-7 * max(1.0, float(np.max(np.abs(poles))))
     stable = bool(np.all(poles.real < -tol))
     marginal = not stable and bool(np.all(poles.real < tol))
     peak_f, peak_g = math.nan, math.nan
-    if stable or marginal:
+    if with_frf and (stable or marginal):
         g = np.abs(frf(loop, FREQ_GRID))
         i = int(np.argmax(g))
         lo, hi = FREQ_GRID[max(i - 1, 0)], FREQ_GRID[min(i + 1, FREQ_GRID.size - 1)]

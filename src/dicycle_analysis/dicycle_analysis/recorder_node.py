@@ -19,6 +19,7 @@ import time
 
 import rclpy
 from dicycle_plant.executors import make_executor
+from dicycle_plant.output_gate import OutputGate, matched_writers
 from dicycle_plant.params import ParameterError
 from dicycle_plant.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from rclpy.clock import Clock, ClockType
@@ -85,7 +86,10 @@ class RecorderNode(Node):
             else:
                 self._subscribe(topic, qos)
         if self._deferred:
-            self._ready_timer = self.create_timer(0.01, self._subscribe_state_when_ready)
+            # /state once every wait topic has a matched writer: the plant waits for this reader
+            # before it publishes t = 0, so each topic's first message is recorded
+            self.gate = OutputGate(self, dict.fromkeys(self.wait_topics, 1), self.subscriptions_by_topic,
+                                   self._subscribe_state, count=matched_writers)
         self.create_timer(v["flush_period"], self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording {len(wanted)} topics to {v['bag_path']} ({v['storage']}), "
                                f"flushed every {v['flush_period']:g} s")
@@ -96,15 +100,11 @@ class RecorderNode(Node):
         self.subscriptions_by_topic[topic] = self.create_subscription(
             get_message(DICYCLE_TOPICS[topic]), name, self._writer_for(topic), qos, raw=True)
 
-    def _subscribe_state_when_ready(self):
-        """Subscribe to /state once every wait topic has a matched publisher: the plant waits for
-        this reader before it publishes t = 0, so each topic's first message is recorded."""
-        if all(self.subscriptions_by_topic[t].get_publisher_count() > 0 for t in self.wait_topics):
-            self._ready_timer.cancel()
-            for topic, qos in self._deferred:
-                self._subscribe(topic, qos)
-            self._deferred = []
-            self.get_logger().info(f"every wait topic matched ({', '.join(self.wait_topics)}): recording /state")
+    def _subscribe_state(self):
+        for topic, qos in self._deferred:
+            self._subscribe(topic, qos)
+        self._deferred = []
+        self.get_logger().info(f"every wait topic matched ({', '.join(self.wait_topics)}): recording /state")
 
     def _flush(self):
         if not self.closed:

@@ -28,13 +28,24 @@ def parse_wait_readers(text: str, outputs) -> dict:
     return wanted
 
 
-class OutputGate:
-    """Call `open_inputs()` once, when each named publisher has its wanted matched readers
-    (at once when nothing is wanted)."""
+def matched_readers(publisher) -> int:
+    return publisher.get_subscription_count()
 
-    def __init__(self, node, wanted: dict, publishers: dict, open_inputs, period: float = 0.01):
+
+def matched_writers(subscription) -> int:
+    return subscription.get_publisher_count()
+
+
+class OutputGate:
+    """Call `open_inputs()` once, when each named entity has its wanted matched peers (at once
+    when nothing is wanted): publishers and their readers by default; the recorder counts its
+    subscriptions' writers instead (count=matched_writers)."""
+
+    def __init__(self, node, wanted: dict, publishers: dict, open_inputs, period: float = 0.01,
+                 count=matched_readers):
         self.wanted = {name: n for name, n in wanted.items() if n > 0}
         self.publishers = publishers
+        self.count = count
         self.open_inputs = open_inputs
         self.opened = False
         self.timer = None
@@ -44,7 +55,7 @@ class OutputGate:
             self.timer = node.create_timer(period, self._check)
 
     def ready(self) -> bool:
-        return all(self.publishers[name].get_subscription_count() >= n for name, n in self.wanted.items())
+        return all(self.count(self.publishers[name]) >= n for name, n in self.wanted.items())
 
     def _check(self):
         if not self.opened and self.ready():

@@ -178,8 +178,7 @@ class PlantNode(Node):
             self.failed = str(err)
             self.get_logger().error(f"simulation stopped: {err}")
             return
-        self._publish_state()
-        outputs = self.loop.sim.outputs()
+        outputs = self._publish_state()
         self.x_range = (min(self.x_range[0], outputs["contact_x"]), max(self.x_range[1], outputs["contact_x"]))
         fall = fall_reason(outputs, self.loop.params, self.cfg.fall_angle)
         if fall:
@@ -249,12 +248,14 @@ class PlantNode(Node):
             self._publish_state()
 
     # ---- outputs --------------------------------------------------------------------------
-    def _publish_state(self):
+    def _publish_state(self) -> dict:
+        """Publish the current state (and /clock); return its outputs."""
         stamp = to_time(self.loop.stamp_ns)
         msg = PlantState()
         msg.header.stamp = stamp
         msg.header.frame_id = self.cfg.frame_id
-        for name, value in self.loop.sim.outputs().items():
+        outputs = self.loop.sim.outputs()
+        for name, value in outputs.items():
             setattr(msg, name, value)
         self._last_publish_wall = time.monotonic()
         if self.loop.stamp_ns not in self._published_wall:
@@ -270,6 +271,7 @@ class PlantNode(Node):
         self._final_state_wall = self._last_publish_wall
         if self.csv:
             self.csv.write(msg)
+        return outputs
 
     def flush_outputs(self, timeout: float = 2.0) -> None:
         """Wait until every reader acknowledged the final state and clock (a recorder would

@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 EXIT_CODES = {"balanced": 0, "fell": 3, "safe-stopped": 4, "stalled": 5, "node died": 6}
 STATE_NAMES = ("OFF", "STANDBY", "BALANCING", "PUSHBACK", "SAFE_STOP", "FALLEN")   # ControllerStatus
 ACTIVE_STATES = (2, 3)        # BALANCING, PUSHBACK
@@ -127,19 +129,12 @@ class Deadlines:
         def stats(values):
             if not values:
                 return {"median_ms": None, "p99_ms": None, "max_ms": None}
-            v = sorted(x * 1e3 for x in values)
-            return {"median_ms": _quantile(v, 0.5), "p99_ms": _quantile(v, 0.99), "max_ms": v[-1]}
+            v = np.asarray(values) * 1e3
+            return {"median_ms": float(np.median(v)), "p99_ms": float(np.percentile(v, 99)), "max_ms": float(v.max())}
 
         return {"periods": self.periods, "on_time": self.on_time, "late": self.late, "missed": self.missed,
                 "latency": stats(self.latencies), "lateness": stats(self.lateness)}
 
-
-def _quantile(sorted_values, q):
-    """Linear-interpolation quantile of an ascending list (numpy's default method)."""
-    pos = (len(sorted_values) - 1) * q
-    lo = math.floor(pos)
-    hi = min(lo + 1, len(sorted_values) - 1)
-    return sorted_values[lo] + (sorted_values[hi] - sorted_values[lo]) * (pos - lo)
 
 
 def terrain_note(terrain: str, bump_start: float, bump_length: float, x_range) -> str | None:
