@@ -181,8 +181,10 @@ def main() -> int:
                                           executor)
                 runs.append((ring, hop_cpu, loop, rtf, cpu))
             rows[executor] = runs
-        rt_log, _, _ = graph_run("realtime", min(args.duration, 10.0), os.path.join(tmp, "realtime"), "lean")
-        lat = re.search(r"latency over (\d+) periods from t = 1 s: median ([\d.]+) ms, p99 ([\d.]+) ms", rt_log)
+        graph_run("realtime", min(args.duration, 10.0), os.path.join(tmp, "realtime"), "lean")
+        # the plant's deadline account (docs/verdicts.md): time runs once the loop answered t = 0
+        with open(os.path.join(tmp, "realtime", "plant.json"), encoding="utf-8") as fh:
+            deadlines = json.load(fh)["deadlines"]
     print(f"medians of {args.repeat} alternating ring / closed-loop runs per executor (ratio: min-max of the "
           "runs' own ratios)")
     print(f"{'executor':<30} {'bare ring of 4':>15} {'closed loop':>12} {'ratio':>6} {'(min-max)':>12} "
@@ -205,11 +207,10 @@ def main() -> int:
         nodes = "  ".join(f"{n} {c:.3f}" for n, c in cpu.items())
         print(f"  {executor:<7} ring hop {hop_cpu:.3f} | loop: {nodes}  total {total:.3f} "
               f"(>= {total / 2:.3f} ms per period on 2 cores)")
-    if lat:
-        print(f"realtime state -> torque latency from t = 1 s (LeanExecutor): median {float(lat.group(2)):.3f} ms, "
-              f"p99 {float(lat.group(3)):.3f} ms over {lat.group(1)} periods (goal p99 <= 2 ms)")
-    else:
-        print("realtime latency: not found in the plant log")
+    lat = deadlines["latency"]
+    print(f"realtime (LeanExecutor): {deadlines['on_time']} of {deadlines['periods']} periods on their own torque, "
+          f"{deadlines['late']} late, {deadlines['missed']} missed; state -> torque latency of the on-time ones: "
+          f"median {lat['median_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms, max {lat['max_ms']:.3f} ms (goal p99 <= 2 ms)")
     return 0
 
 
