@@ -149,7 +149,7 @@ def check(values: dict, subjects: str, conditions, repeats: int, out: str) -> in
         fh.writelines(json.dumps(e) + "\n" for e in entries)
     report = analyse_protocol(out, out + "-report", figures=False)
     wall = time.monotonic() - start
-    print(f"protocol at the calibrated values: {len(entries)} runs through the node graph in {wall:.0f} s wall")
+    print(f"protocol at the given values: {len(entries)} runs through the node graph in {wall:.0f} s wall")
     print("condition | subject | simulated [Hz] mean ± sd (n/runs, balanced) | paper [Hz] | inside")
     bad = 0
     falls = sum(e["outcome"].get("verdict") != "balanced" for e in entries)
