@@ -1,242 +1,336 @@
-"""Calibrate the protocol to the paper: fit the controller gains and the rider's postural
-parameters (within Peterka 2002's ranges) so that the swing mode of every subject's loop lies in
-the paper's measured 1.076-1.174 Hz, then check the fit on the node graph's protocol.
+"""Calibrate the protocol to the paper: fit the controller gains and the rider's coupling to the
+frame so that the simulated protocol swings at the paper's measured frequencies, then check the
+fit on the node graph.
 
-    python scripts/calibrate.py --fit                 # the fit (linear loop, in-process): prints
-                                                      # the gains, per-subject residuals, sensitivities
-    python scripts/calibrate.py --ground-truth --k1 ... [--subjects AG]   # in-process, true pitch
+    python scripts/calibrate.py --fit [--subjects ABCDEFG] [--repeats 3]
+        # the fit, in-process on the pure cores: prints the values, the residual of every
+        # subject x condition cell and the sensitivity of every cell's frequency to each parameter
+    python scripts/calibrate.py --in-process [--subjects AG] [--k1 A/rad ...]
+        # the same in-process table at given values (the scenario defaults where none is given)
     python scripts/calibrate.py --check [--subjects AG] [--conditions forward_bump,rapid_stop]
-                                        [--repeats 1] [--k1 A/rad --k3 A·s/rad ...]
-                                      # the protocol at the calibrated scenario defaults through
-                                      # the node graph, analysed: simulated vs paper per cell
+                                [--repeats 1] [--k1 A/rad ...]
+        # the protocol through the node graph, analysed like the report: simulated vs paper
 
-The fit's inner loop is dicycle_analysis.closed_loop: the plant's linearisation with the
-postural rider (its delay as a Pade approximant), k4 = 0 as in the paper's law. It predicts the
-protocol's simulated bump swing within 3 % (docs/parameters.md). The rapid stop is not a
-small-signal swing (the rider leans back hard for a second, then brakes by leaning), so the fit
-cannot aim at it; --check measures it.
+The fit's inner loop runs each scenario of the protocol (config/scenarios, with the repeat's
+seeded rider variability) in-process: the plant's PlantLoop and the controller's
+BalanceController, the law acting on the true pitch (no IMU, no estimator, no DDS). Each cell's
+swing frequency comes from the report's own estimator (spectrum.swing_frequency, clear_swing).
+The node graph is the reference: --check gives the final table.
 
-Ranges (docs/parameters.md, "Calibration"): controller k1 in [200, 1500] A/rad, k3 in
-[5, 80] A·s/rad (torque_constant 2 N·m/A); the rider's K / (m g l) in [1.2, 1.5], B / (m g l) in
-[0.3, 0.4] s and the delay in [0.1, 0.2] s (Peterka 2002's fits of quiet stance).
+Fitted (docs/parameters.md, "Calibration"): controller k1, k3 (k2 and k4 stay 0, as in the
+paper's runs), and the seat joint's stiffness and damping, which stand for the rider's bracing
+through seat, handlebars and pedals. The rider's own postural control keeps Peterka 2002's
+quiet-stance values (K/(m g l) 1.3, B/(m g l) 0.35 s, delay 0.15 s); its sensitivities are printed.
 """
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
+import math
+import multiprocessing
 import os
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 
 import numpy as np
-import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
 import experiment  # noqa: E402
 
-BAND = (1.076, 1.174)           # paper 3.4.1, speed bump [Hz]
-STOP = 0.881                    # paper 3.4.1, rapid stop [Hz]
-MIN_ZETA = 0.10                 # the fitted loop must keep at least this damping in every subject
-CONTROLLER = {"k1": (200.0, 1500.0), "k3": (5.0, 80.0)}
-RIDER = {"rider_stiffness_ratio": (1.2, 1.5), "rider_damping_ratio": (0.3, 0.4), "rider_delay": (0.1, 0.2)}
-FIT_NAMES = tuple(CONTROLLER) + tuple(RIDER)
+BUMP_BAND = (1.076, 1.174)     # paper 3.4.1, forward speed bump [Hz]
+STOP = 0.881                   # paper 3.4.1, rapid stop [Hz]
+STOP_BAND = (0.9 * STOP, 1.1 * STOP)
+CONDITIONS = ("forward_bump", "backward_bump", "rapid_stop")
+# name: (node, low, high, unit)
+FIT = {"k1": ("controller", 200.0, 1500.0, "A/rad"),
+       "k3": ("controller", 2.0, 80.0, "A·s/rad"),
+       "seat_stiffness_ratio": ("plant", 0.0, 5.0, "-"),
+       "seat_damping_ratio": ("plant", 0.0, 1.0, "s"),
+       "rider_stiffness_ratio": ("plant", 1.2, 1.5, "-"),      # Peterka 2002
+       "rider_damping_ratio": ("plant", 0.3, 0.4, "s"),        # Peterka 2002
+       "rider_delay": ("plant", 0.1, 0.2, "s")}                # Peterka 2002
+FAILED = 100.0                 # cost of a cell that fell, shows no clear swing or did not ride
+SAMPLES = 160                  # random screening points
+SEED = 12
 
 
-def scenario_plant(subject: str) -> dict:
-    """The protocol's plant parameters of a subject without the repeat's variability."""
-    common = experiment.load_yaml(os.path.join(experiment.SCENARIOS, "common.yaml"))
-    return {**(common.get("plant") or {}), "rider": subject}
+def band(condition: str):
+    """The paper's band [Hz] of a condition (the forward bump's for both bumps), or None."""
+    return BUMP_BAND if "bump" in condition else STOP_BAND if condition == "rapid_stop" else None
 
 
-def swing(values: dict, subject: str):
-    """(damped frequency [Hz], damping ratio, stable) of the subject's loop at these values."""
-    from dicycle_analysis.closed_loop import loop_margins
-    plant = {**scenario_plant(subject), **{k: values[k] for k in RIDER}}
-    m = loop_margins(plant, {"k1": values["k1"], "k3": values["k3"], "k4": 0.0}, with_frf=False)
-    if m.swing is None:
-        return float("nan"), float("nan"), False
-    return m.swing.damped_frequency, m.swing.damping_ratio, m.stable
+@dataclass(frozen=True)
+class Cell:
+    subject: str
+    condition: str
+    repeat: int
+    frequency: float           # swing frequency of the frame pitch [Hz] (NaN if none)
+    confidence: float          # share of the band's power in the peak [-]
+    clear: bool                # the report would average it (report.clear_swing)
+    fell: bool
+    tilt_range: float          # max - min frame pitch [rad]
+    rider_range: float         # max - min rider pitch [rad]
+    peak_torque: float         # max |wheel torque| [N·m]
+    manoeuvre: str             # "" when the rider did what the condition asks, else what went wrong
+
+    def residual(self) -> float:
+        """Distance of the frequency outside the paper's band [Hz]; inf for a fall, no clear
+        swing or a manoeuvre not done (the bump not crossed, the speed never reached)."""
+        lo, hi = band(self.condition)
+        if self.fell or not self.clear or self.manoeuvre:
+            return math.inf
+        return max(0.0, lo - self.frequency, self.frequency - hi)
 
 
-def cost(values: dict, subjects: str) -> float:
-    """Distance of every subject's swing outside the band, plus missing damping, plus a small
-    pull to the band's middle; infinite for an unstable loop."""
+def scenario(values: dict, subject: str, condition: str, repeat: int):
+    """(duration [s], plant values, controller values) of one protocol cell with `values` over
+    the scenario and the repeat's variability drawn around them (experiment.overrides)."""
+    from dicycle_plant.config import PARAMETERS
+    from dicycle_plant.defaults import package_defaults
+    base = {}
+    for name, v in values.items():
+        node = FIT[name][0] if name in FIT else "plant"
+        base.setdefault(node, {})[name] = v
+    _, duration, params, _, _ = experiment.overrides(subject, condition, repeat, base)
+    plant = dict(package_defaults("dicycle_plant", "plant.yaml"), **params["plant"])
+    plant = {k: float(x) if PARAMETERS[k][0] is float else x for k, x in plant.items()}
+    controller = dict(package_defaults("dicycle_controller", "controller.yaml"), **params["controller"])
+    return duration, plant, controller
+
+
+def simulate(values: dict, subject: str, condition: str, repeat: int) -> Cell:
+    """One protocol cell in-process: PlantLoop (plant, built-in rider) and BalanceController on
+    the true pitch, once per control period, analysed with the report's swing estimator."""
+    from dicycle_analysis.report import clear_swing
+    from dicycle_analysis.spectrum import swing_frequency
+    from dicycle_controller.controller import BalanceController
+    from dicycle_controller.controller_config import settings_from_values
+    from dicycle_plant.config import PlantConfig
+    from dicycle_plant.loop import PlantLoop
+    from dicycle_plant.verdict import fall_reason
+    duration, plant, controller = scenario(values, subject, condition, repeat)
+    config = PlantConfig.from_values(plant)
+    loop = PlantLoop(config)
+    law = BalanceController(settings_from_values(controller))
+    r = float(controller["wheel_radius"])
+    t, pitch, rider, torque, x, v = [], [], [], [0.0], [], []
+    fell = False
+    while loop.stamp_ns < duration * 1e9:
+        o = loop.sim.outputs()
+        now = loop.stamp_ns / 1e9
+        t.append(now)
+        pitch.append(o["pitch"])
+        rider.append(o["rider_pitch"])
+        x.append(o["contact_x"])
+        v.append(o["x_dot"])
+        if fall_reason(o, loop.params, plant["fall_angle"]):
+            fell = True
+            break
+        if len(t) == 1:
+            law.power(True, o["pitch"], True)
+        cmd = law.command(now, o["pitch"], o["pitch_rate"], True, o["phi_dot"] * r, o["phi_dot"], True)
+        torque.append(cmd.torque)
+        loop.step(cmd.torque)
+    est = swing_frequency(t, pitch, segment=10.0, bootstrap=0) if len(t) > 100 else None
+    return Cell(subject, condition, repeat,
+                est.frequency if est else math.nan, est.confidence if est else 0.0,
+                bool(est and clear_swing(est)) and not fell, fell,
+                float(np.ptp(pitch)), float(np.ptp(rider)), float(np.max(np.abs(torque))),
+                manoeuvre(plant, min(x), max(x), max(np.abs(v))))
+
+
+def manoeuvre(plant: dict, x_min: float, x_max: float, peak_speed: float) -> str:
+    """What the condition asks and the run did not do, or "": a bump run's wheel crosses the
+    whole bump; a rapid stop reaches 75 % of its scheduled speed before the stop."""
+    from dicycle_plant.config import parse_schedule
+    if plant["terrain"] == "bump":
+        lo, hi = plant["bump_start"], plant["bump_start"] + plant["bump_length"]
+        if not (x_min <= lo and x_max >= hi):
+            return f"bump [{lo:.2f}, {hi:.2f}] m not crossed (wheel in [{x_min:.2f}, {x_max:.2f}] m)"
+    if plant["rider_stop_time"] >= 0.0:
+        target = max(abs(v) for _, v in parse_schedule(plant["rider_schedule"]))
+        if peak_speed < 0.75 * target:
+            return f"peak speed {peak_speed:.2f} m/s below 75 % of the scheduled {target:.2f} m/s"
+    return ""
+
+
+def _simulate(args):
+    return simulate(*args)
+
+
+def cells(values: dict, subjects: str, repeats: int, pool=None, conditions=CONDITIONS) -> list:
+    jobs = [(values, s, c, r) for s in subjects for c in conditions for r in range(1, repeats + 1)]
+    return list(pool.map(_simulate, jobs, chunksize=3) if pool else map(_simulate, jobs))
+
+
+def cost(results) -> float:
+    """100 x the squared distance outside the band [Hz^2] per cell, FAILED for each fall, unclear
+    swing or manoeuvre not done (more than any miss: a fit cannot win by not riding), and a
+    small pull of the bumps to their band's middle."""
     total = 0.0
-    mid = 0.5 * (BAND[0] + BAND[1])
-    for s in subjects:
-        f, zeta, stable = swing(values, s)
-        if not stable or not np.isfinite(f):
-            return float("inf")
-        total += max(0.0, BAND[0] - f, f - BAND[1]) * 10.0 + max(0.0, MIN_ZETA - zeta) * 5.0 + 0.1 * abs(f - mid)
+    mid = 0.5 * sum(BUMP_BAND)
+    for c in results:
+        res = c.residual()
+        if not math.isfinite(res):
+            total += FAILED
+            continue
+        total += 100.0 * res ** 2 + (0.01 * abs(c.frequency - mid) if "bump" in c.condition else 0.0)
     return total
 
 
-def fit(subjects: str) -> dict:
-    """Grid over the ranges, then a local refinement around the best point."""
-    grids = {"k1": np.arange(300.0, 1501.0, 200.0), "k3": np.arange(10.0, 81.0, 20.0),
-             "rider_stiffness_ratio": np.linspace(1.2, 1.5, 2), "rider_damping_ratio": np.linspace(0.3, 0.4, 3),
-             "rider_delay": np.linspace(0.1, 0.2, 3)}
-    best, best_cost = None, float("inf")
-    for combo in itertools.product(*grids.values()):
-        values = dict(zip(grids, (float(v) for v in combo)))
-        c = cost(values, "AG")                       # the extremes of Table 1 first: cheap screen
-        if c < best_cost * 3 + 1.0:
-            c = cost(values, subjects)
-            if c < best_cost:
-                best, best_cost = values, c
-    step = {"k1": 50.0, "k3": 5.0, "rider_stiffness_ratio": 0.05, "rider_damping_ratio": 0.025, "rider_delay": 0.0125}
-    bounds = {**CONTROLLER, **RIDER}
-    for _ in range(6):                               # coordinate descent, halving the steps
+def fit(subjects: str, repeats: int, pool, log=print) -> dict:
+    """Seeded uniform samples of the ranges screened on subjects A and G (repeat 1), then
+    coordinate descent over every subject from the best three, halving the steps."""
+    names = tuple(FIT)
+    rng = np.random.default_rng(SEED)
+    samples = [{n: float(rng.uniform(FIT[n][1], FIT[n][2])) for n in names} for _ in range(SAMPLES)]
+    samples.append(scenario_values())
+    screened = sorted(((cost(cells(v, "AG", 1, pool)), i, v) for i, v in enumerate(samples)), key=lambda c: c[:2])
+    log(f"screen: {len(samples)} points on A, G (repeat 1); best cost {screened[0][0]:.4f}")
+    best, best_cost = None, math.inf
+    for _, _, v in screened[:3]:
+        c = cost(cells(v, subjects, repeats, pool))
+        if c < best_cost:
+            best, best_cost = v, c
+    step = {n: 0.1 * (FIT[n][2] - FIT[n][1]) for n in names}
+    for _ in range(3):
         improved = True
         while improved:
             improved = False
-            for name in FIT_NAMES:
+            for name in names:
                 for sign in (-1.0, 1.0):
                     trial = dict(best)
-                    trial[name] = float(np.clip(best[name] + sign * step[name], *bounds[name]))
-                    c = cost(trial, subjects)
+                    trial[name] = float(np.clip(best[name] + sign * step[name], FIT[name][1], FIT[name][2]))
+                    if trial[name] == best[name]:
+                        continue
+                    c = cost(cells(trial, subjects, repeats, pool))
                     if c < best_cost - 1e-9:
                         best, best_cost, improved = trial, c, True
+                        log(f"  {name} -> {trial[name]:.4g}: cost {c:.4f}")
         step = {k: v / 2 for k, v in step.items()}
     return {"values": best, "cost": best_cost}
 
 
-def sensitivities(values: dict, subjects: str) -> dict:
-    """d f / d p per subject and fitted parameter, by central differences of the linear loop [Hz per unit]."""
+def sensitivities(values: dict, subjects: str, pool) -> dict:
+    """d f / d p of each cell's frequency (repeat 1) by central differences [Hz per unit]."""
     out = {}
-    for s in subjects:
-        row = {}
-        for name in FIT_NAMES:
-            h = 1e-3 * max(1.0, abs(values[name]))
-            up, down = dict(values), dict(values)
-            up[name] += h
-            down[name] -= h
-            row[name] = (swing(up, s)[0] - swing(down, s)[0]) / (2 * h)
-        out[s] = row
+    for name in FIT:
+        centre = values[name]
+        h = 0.02 * abs(centre) if centre else 0.01
+        up = cells({**values, name: centre + h}, subjects, 1, pool)
+        down = cells({**values, name: centre - h}, subjects, 1, pool)
+        for u, d in zip(up, down):
+            out.setdefault((u.subject, u.condition), {})[name] = (u.frequency - d.frequency) / (2 * h)
     return out
 
 
-def print_fit(result: dict, subjects: str) -> None:
-    v = result["values"]
-    print("fitted (linear loop, k4 = 0, torque_constant 2 N·m/A):")
-    print(f"  controller k1 = {v['k1']:.1f} A/rad, k3 = {v['k3']:.2f} A·s/rad "
-          f"(k1' = {2 * v['k1']:.0f} N·m/rad, k3' = {2 * v['k3']:.1f} N·m·s/rad); k4 not needed (0)")
-    print(f"  rider K/(m g l) = {v['rider_stiffness_ratio']:.3f}, B/(m g l) = {v['rider_damping_ratio']:.3f} s, "
-          f"delay = {v['rider_delay']:.4f} s")
-    print("subject | swing mode damped [Hz] | zeta | residual to the band [Hz] | " +
-          " | ".join(f"df/d{n}" for n in FIT_NAMES))
-    sens = sensitivities(v, subjects)
-    for s in subjects:
-        f, zeta, stable = swing(v, s)
-        residual = max(0.0, BAND[0] - f, f - BAND[1])
-        print(f"{s} | {f:.3f} | {zeta:.3f} | {residual:.3f} | " + " | ".join(f"{sens[s][n]:.3g}" for n in FIT_NAMES))
+def print_cells(results, sens=None) -> None:
+    names = tuple(FIT)
+    head = "subject | condition | repeat | swing [Hz] | confidence | paper [Hz] | residual [Hz] | tilt range [rad] " \
+           "| rider range [rad] | peak torque [N·m]"
+    print(head + ("".join(f" | df/d{n}" for n in names) if sens else ""))
+    for c in results:
+        lo, hi = band(c.condition)
+        res = c.residual()
+        status = ("fell" if c.fell else c.manoeuvre if c.manoeuvre else
+                  "no clear swing" if not c.clear else f"{res:.3f}")
+        row = (f"{c.subject} | {c.condition} | {c.repeat} | {c.frequency:.3f} | {c.confidence:.2f} | "
+               f"{lo:.3f}-{hi:.3f} | {status} | {c.tilt_range:.3f} | {c.rider_range:.3f} | {c.peak_torque:.0f}")
+        if sens and c.repeat == 1:
+            row += "".join(f" | {sens[(c.subject, c.condition)][n]:.3g}" for n in names)
+        print(row)
+    inside = sum(c.residual() == 0.0 for c in results)
+    print(f"{inside}/{len(results)} cells inside the paper's band (bumps {BUMP_BAND[0]}-{BUMP_BAND[1]} Hz, "
+          f"rapid stop {STOP} Hz +-10 %), {sum(c.fell for c in results)} falls")
+
+
+def scenario_values() -> dict:
+    """The fitted names' values in the protocol scenarios now (common.yaml, else package defaults)."""
+    from dicycle_plant.defaults import package_defaults
+    common = experiment.load_yaml(os.path.join(experiment.SCENARIOS, "common.yaml"))
+    controller = package_defaults("dicycle_controller", "controller.yaml")
+    out = {}
+    for name, (node, *_rest) in FIT.items():
+        given = (common.get(node) or {}).get(name)
+        out[name] = float(given if given is not None else
+                          (controller[name] if node == "controller" else experiment.plant_default(name)))
+    return out
 
 
 def check(values: dict, subjects: str, conditions, repeats: int, out: str) -> int:
-    """The protocol at `values` through the node graph, analysed; the table simulated vs paper."""
+    """The protocol at `values` through the node graph, analysed; the table simulated vs paper.
+    Exit status 0 when every cell is inside its band with no fall, 1 otherwise."""
     from dicycle_analysis.report import analyse_protocol
-    base = {"controller": {k: values[k] for k in CONTROLLER}, "plant": {k: values[k] for k in RIDER}}
+    base = {}
+    for name, v in values.items():
+        base.setdefault(FIT[name][0], {})[name] = v
     start = time.monotonic()
-    entries = []
-    for s in subjects:
-        for c in conditions:
-            for r in range(1, repeats + 1):
-                entries.append(experiment.run(s, c, r, out, single_process=True, base=base))
+    entries = [experiment.run(s, c, r, out, single_process=True, base=base)
+               for s in subjects for c in conditions for r in range(1, repeats + 1)]
     with open(os.path.join(out, "index.jsonl"), "w", encoding="utf-8") as fh:
         fh.writelines(json.dumps(e) + "\n" for e in entries)
     report = analyse_protocol(out, out + "-report", figures=False)
     wall = time.monotonic() - start
-    print(f"protocol at the given values: {len(entries)} runs through the node graph in {wall:.0f} s wall")
+    print(f"protocol at {json.dumps(values)}: {len(entries)} runs through the node graph in {wall:.0f} s wall")
     print("condition | subject | simulated [Hz] mean ± sd (n/runs, balanced) | paper [Hz] | inside")
     bad = 0
     falls = sum(e["outcome"].get("verdict") != "balanced" for e in entries)
     for cond, row in report["swing_cells"].items():
+        lohi = band(cond)
         for subj, cell in row.items():
-            lo, hi = (BAND if "bump" in cond else (STOP * 0.9, STOP * 1.1) if cond == "rapid_stop" else (None, None))
             f = cell["mean_hz"]
-            inside = "-" if lo is None else ("yes" if f is not None and lo <= f <= hi else "NO")
+            inside = "-" if lohi is None else ("yes" if f is not None and lohi[0] <= f <= lohi[1] else "NO")
             bad += inside == "NO"
             sd = f" ± {cell['sd_hz']:.3f}" if cell["sd_hz"] is not None else ""
-            paper = "-" if lo is None else (f"{BAND[0]}-{BAND[1]}" if "bump" in cond else f"{STOP} ± 10 %")
+            paper = "-" if lohi is None else f"{lohi[0]:.3f}-{lohi[1]:.3f}"
             print(f"{cond} | {subj} | {'no clear swing' if f is None else format(f, '.3f')}{sd} "
                   f"({cell['n']}/{cell['runs']}, {cell['balanced']} bal.) | {paper} | {inside}")
+    met = not bad and not falls
     print(f"goal (every cell inside the paper's band, rapid stop +-10 %, 0 falls): "
-          f"{'met' if not bad and not falls else f'NOT met: {bad} cells outside, {falls} runs not balanced'}")
-    return 0
-
-
-def ground_truth(values: dict, subjects: str, conditions, repeats: int) -> None:
-    """The scenarios in-process on the pure cores, the law on the true pitch (no estimator, no
-    graph), with and without the repeat's variability: where a gap between the linear fit and
-    the graph's protocol comes from."""
-    from dicycle_analysis.spectrum import swing_frequency
-    from dicycle_plant.config import PARAMETERS, PlantConfig
-    from dicycle_plant.defaults import package_defaults
-    from dicycle_plant.loop import PlantLoop
-    base = {"controller": {k: values[k] for k in CONTROLLER}, "plant": {k: values[k] for k in RIDER}}
-    print("subject | condition | repeat | linear swing [Hz] | ground-truth loop, nominal rider [Hz] | "
-          "with the repeat's variability [Hz]")
-    for s in subjects:
-        for c in conditions:
-            for r in range(1, repeats + 1):
-                _, duration, params, _, _ = experiment.overrides(s, c, r, base)
-                freqs = []
-                for plant in ({**params["plant"], **base["plant"]}, params["plant"]):
-                    v = dict(package_defaults("dicycle_plant", "plant.yaml"), **plant)
-                    v = {k: float(x) if PARAMETERS[k][0] is float else x for k, x in v.items()}
-                    loop = PlantLoop(PlantConfig.from_values(v))
-                    t, pitch = [], []
-                    while loop.stamp_ns < duration * 1e9:
-                        o = loop.sim.outputs()
-                        t.append(loop.stamp_ns / 1e9)
-                        pitch.append(o["pitch"])
-                        tau = 2.0 * (values["k1"] * o["pitch"] + values["k3"] * o["pitch_rate"])
-                        loop.step(max(-150.0, min(150.0, tau)))
-                    freqs.append(swing_frequency(t, pitch, segment=10.0, bootstrap=0).frequency)
-                print(f"{s} | {c} | {r} | {swing(values, s)[0]:.3f} | {freqs[0]:.3f} | {freqs[1]:.3f}")
+          f"{'met' if met else f'NOT met: {bad} cells outside, {falls} runs not balanced'}")
+    return 0 if met else 1
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--fit", action="store_true")
-    parser.add_argument("--check", action="store_true")
-    parser.add_argument("--ground-truth", action="store_true",
-                        help="the scenarios in-process with the law on the true pitch (where a gap comes from)")
+    parser.add_argument("--fit", action="store_true", help="fit in-process, print residuals and sensitivities")
+    parser.add_argument("--in-process", action="store_true", help="the in-process table at the given values")
+    parser.add_argument("--check", action="store_true", help="the protocol through the node graph")
     parser.add_argument("--subjects", default="ABCDEFG")
-    parser.add_argument("--conditions", default=",".join(experiment.CONDITIONS))
-    parser.add_argument("--repeats", type=int, default=1)
-    parser.add_argument("--out")
-    for name in FIT_NAMES:
-        parser.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float)
+    parser.add_argument("--conditions", default=",".join(CONDITIONS), help="--check and --in-process")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", help="--check: protocol directory (default: a new temporary one)")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    for name, (_node, lo, hi, unit) in FIT.items():
+        parser.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float,
+                            help=f"[{unit}], fit range {lo:g}-{hi:g}")
     args = parser.parse_args(argv)
-    if not (args.fit or args.check or args.ground_truth):
-        parser.error("give --fit, --check and/or --ground-truth")
-    values = {name: getattr(args, name) for name in FIT_NAMES}
-    if args.fit:
-        t0 = time.monotonic()
-        result = fit(args.subjects)
-        print(f"fit over {args.subjects} in {time.monotonic() - t0:.0f} s")
-        print_fit(result, args.subjects)
-        values = {k: (values[k] if values[k] is not None else v) for k, v in result["values"].items()}
-    if args.ground_truth:
-        if any(v is None for v in values.values()):
-            parser.error("--ground-truth needs every fitted value (--k1 --k3 --rider-...) or --fit")
-        ground_truth(values, args.subjects, [c for c in args.conditions.split(",") if c], args.repeats)
+    if not (args.fit or args.check or args.in_process):
+        parser.error("give --fit, --in-process and/or --check")
+    conditions = [c for c in args.conditions.split(",") if c]
+    for c in conditions:
+        if band(c) is None:
+            parser.error(f"--conditions: the paper measured no swing for {c!r}; give some of {CONDITIONS}")
+    values = scenario_values()
+    values.update({n: getattr(args, n) for n in FIT if getattr(args, n) is not None})
+    with multiprocessing.get_context("fork").Pool(max(1, args.workers)) as pool:
+        if args.fit:
+            t0 = time.monotonic()
+            result = fit(args.subjects, args.repeats, pool)
+            values = result["values"]
+            print(f"fit over subjects {args.subjects}, {args.repeats} repeat(s), in {time.monotonic() - t0:.0f} s: "
+                  + ", ".join(f"{n} = {values[n]:.4g} {FIT[n][3]}" for n in FIT) + f"; cost {result['cost']:.4f}")
+            print_cells(cells(values, args.subjects, args.repeats, pool),
+                        sensitivities(values, args.subjects, pool))
+        if args.in_process and not args.fit:
+            print("in-process at " + json.dumps(values))
+            print_cells(cells(values, args.subjects, args.repeats, pool, conditions))
     if args.check:
-        missing = [k for k, v in values.items() if v is None]
-        if missing:
-            common = experiment.load_yaml(os.path.join(experiment.SCENARIOS, "common.yaml"))
-            for k in missing:
-                node = "controller" if k in CONTROLLER else "plant"
-                values[k] = float((common.get(node) or {}).get(k, experiment.plant_default(k) if node == "plant"
-                                                                else yaml.safe_load(open(os.path.join(
-                                                                    ROOT, "src", "dicycle_controller", "config",
-                                                                    "controller.yaml")))["/**"]["ros__parameters"][k]))
         out = args.out or tempfile.mkdtemp(prefix="calibrate-")
-        return check(values, args.subjects, [c for c in args.conditions.split(",") if c], args.repeats, out)
+        return check(values, args.subjects, conditions, args.repeats, out)
     return 0
 
 
