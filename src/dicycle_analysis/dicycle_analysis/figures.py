@@ -10,22 +10,21 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def all_figures(runs, out_dir) -> list:
-    from .report import response_sweeps
+def all_figures(runs, out_dir, counted, bounds=None, responses=None) -> list:
+    """Draw what the report computed: `runs` (all of them), `counted` (the runs that enter the
+    averages), and, where the run's parameters are known, the report's bound and response sweeps
+    (None for a real vehicle's bag: nothing is drawn that would pass for that vehicle's)."""
     made = []
-    made.append(_tilt_ranges(runs, out_dir / "fig8_tilt_range.png"))
-    made.extend(_spectra(runs, out_dir))
-    params = runs[0].get("parameters")
-    if params:      # no recorded parameters (a real vehicle): nothing to draw that would be this vehicle's
-        made.append(_regions(runs, out_dir / "fig11_14_parameter_regions.png"))
-        made.append(_responses(response_sweeps(params.get("plant"), params.get("controller")),
-                               out_dir / "fig12_13_response.png", runs[0]["subject"]))
+    made.append(_tilt_ranges(counted, out_dir / "fig8_tilt_range.png"))
+    made.extend(_spectra(runs, counted, out_dir))
+    if bounds is not None:
+        made.append(_regions(runs, bounds, out_dir / "fig11_14_parameter_regions.png"))
+    if responses is not None:
+        made.append(_responses(responses, out_dir / "fig12_13_response.png", runs[0]["subject"]))
     return [str(p) for p in made if p]
 
 
 def _tilt_ranges(runs, path):
-    from .report import counts_in_averages
-    runs = [r for r in runs if counts_in_averages(r)]
     conds = sorted({r["scenario"] for r in runs if r["scenario"]})
     if not conds:
         return None
@@ -54,15 +53,14 @@ PANELS = (("tilt", "tilt", "tilt PSD [rad²/Hz]"), ("tilt", "tilt_rate", "tilt-r
 PAPER_LINES = ((0.881, "paper, rapid stop 0.881 Hz"), (1.076, "paper, bump 1.076 Hz"), (1.174, "paper, bump 1.174 Hz"))
 
 
-def _spectra(runs, out_dir) -> list:
+def _spectra(runs, counted, out_dir) -> list:
     """Figs 9-10: per condition, four panels (tilt, tilt rate, tilt acceleration of the main
     source, driving acceleration), each the mean Welch PSD over the condition's runs that count
     (ended balanced) with its peak marked, the paper's swing frequencies as labelled lines."""
-    from .report import counts_in_averages
     made = []
     conds = sorted({r["scenario"] for r in runs if r["scenario"]}) or [None]
     for cond in conds:
-        group = [r for r in runs if r["scenario"] == cond and counts_in_averages(r)]
+        group = [r for r in counted if r["scenario"] == cond]
         if not group:
             continue
         fig, axes = plt.subplots(2, 2, figsize=(11, 7))
@@ -104,7 +102,7 @@ def _spectra(runs, out_dir) -> list:
     return made
 
 
-def _regions(runs, path):
+def _regions(runs, bounds, path):
     fig, (ax, *sweep_axes) = plt.subplots(1, 4, figsize=(18, 4.5))
     drawn = 0
     for r in runs:
@@ -121,9 +119,7 @@ def _regions(runs, path):
     ax.set_ylabel("k1' [N·m/rad]")
     ax.set_title("(k1', k3') giving the measured swing frequency")
     ax.legend(fontsize=6)
-    from .report import bound_sweeps
-    params = runs[0].get("parameters") or {}
-    for sax, (name, sweep) in zip(sweep_axes, bound_sweeps(params.get("plant"), params.get("controller")).items()):
+    for sax, (name, sweep) in zip(sweep_axes, bounds.items()):
         k1b = np.asarray(sweep["k1_bound"], dtype=float)
         sax.plot(sweep["x"], k1b, "b-", label="k1' stability bound")
         top = np.nanmax(k1b) * 1.3 if np.isfinite(k1b).any() else 1.0

@@ -268,7 +268,13 @@ def write_report(runs, errors, out_dir, figures=True, include_failed=False) -> d
               "averages_include_failed": include_failed, "min_confidence": MIN_CONFIDENCE}
     if figures:
         from .figures import all_figures
-        report["figures"] = all_figures(runs, out_dir)
+        counted = [r for r in runs if counts_in_averages(r)]
+        params = runs[0].get("parameters") if runs else None
+        sweeps = {}
+        if params:
+            sweeps = {"bounds": bound_sweeps(params.get("plant"), params.get("controller")),
+                      "responses": response_sweeps(params.get("plant"), params.get("controller"))}
+        report["figures"] = all_figures(runs, out_dir, counted, **sweeps)
     for r in runs:                       # spectra go to the figures, not the JSON
         for src in r["sources"].values():
             src.pop("spectra", None)
