@@ -40,9 +40,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
 import experiment  # noqa: E402
 
-BUMP_BAND = (1.076, 1.174)     # paper 3.4.1, forward speed bump [Hz]
-STOP = 0.881                   # paper 3.4.1, rapid stop [Hz]
-STOP_BAND = (0.9 * STOP, 1.1 * STOP)
+STOP_TOLERANCE = 0.10         # the goal for the rapid stop's single measured value: +-10 %
 CONDITIONS = ("forward_bump", "backward_bump", "rapid_stop")
 # name: (node, low, high, unit)
 FIT = {"k1": ("controller", 200.0, 1500.0, "A/rad"),
@@ -58,8 +56,21 @@ SEED = 12
 
 
 def band(condition: str):
-    """The paper's band [Hz] of a condition (the forward bump's for both bumps), or None."""
-    return BUMP_BAND if "bump" in condition else STOP_BAND if condition == "rapid_stop" else None
+    """The goal band [Hz] of a condition: the paper's (report.paper_band; the forward bump's for
+    both bumps), a single value widened by STOP_TOLERANCE; None where the paper gives none."""
+    from dicycle_analysis.report import paper_band
+    paper = paper_band(condition)
+    if paper is None or paper[0] < paper[1]:
+        return paper
+    return (paper[0] * (1 - STOP_TOLERANCE), paper[1] * (1 + STOP_TOLERANCE))
+
+
+def as_base(values: dict) -> dict:
+    """{node: {name: value}} of fitted values (names outside FIT are the plant's)."""
+    base = {}
+    for name, v in values.items():
+        base.setdefault(FIT[name][0] if name in FIT else "plant", {})[name] = v
+    return base
 
 
 @dataclass(frozen=True)
@@ -90,11 +101,7 @@ def scenario(values: dict, subject: str, condition: str, repeat: int):
     the scenario and the repeat's variability drawn around them (experiment.overrides)."""
     from dicycle_plant.config import PARAMETERS
     from dicycle_plant.defaults import package_defaults
-    base = {}
-    for name, v in values.items():
-        node = FIT[name][0] if name in FIT else "plant"
-        base.setdefault(node, {})[name] = v
-    _, duration, params, _, _ = experiment.overrides(subject, condition, repeat, base)
+    _, duration, params, _, _ = experiment.overrides(subject, condition, repeat, as_base(values))
     plant = dict(package_defaults("dicycle_plant", "plant.yaml"), **params["plant"])
     plant = {k: float(x) if PARAMETERS[k][0] is float else x for k, x in plant.items()}
     controller = dict(package_defaults("dicycle_controller", "controller.yaml"), **params["controller"])
@@ -118,6 +125,7 @@ def simulate(values: dict, subject: str, condition: str, repeat: int) -> Cell:
     r = float(controller["wheel_radius"])
     t, pitch, rider, torque, x, v = [], [], [], [0.0], [], []
     fell = False
+    law.power(True, loop.sim.outputs()["pitch"], True)
     while loop.stamp_ns < duration * 1e9:
         o = loop.sim.outputs()
         now = loop.stamp_ns / 1e9
@@ -129,8 +137,6 @@ def simulate(values: dict, subject: str, condition: str, repeat: int) -> Cell:
         if fall_reason(o, loop.params, plant["fall_angle"]):
             fell = True
             break
-        if len(t) == 1:
-            law.power(True, o["pitch"], True)
         cmd = law.command(now, o["pitch"], o["pitch_rate"], True, o["phi_dot"] * r, o["phi_dot"], True)
         torque.append(cmd.torque)
         loop.step(cmd.torque)
@@ -171,7 +177,7 @@ def cost(results) -> float:
     swing or manoeuvre not done (more than any miss: a fit cannot win by not riding), and a
     small pull of the bumps to their band's middle."""
     total = 0.0
-    mid = 0.5 * sum(BUMP_BAND)
+    mid = 0.5 * sum(band("forward_bump"))
     for c in results:
         res = c.residual()
         if not math.isfinite(res):
@@ -243,8 +249,9 @@ def print_cells(results, sens=None) -> None:
             row += "".join(f" | {sens[(c.subject, c.condition)][n]:.3g}" for n in names)
         print(row)
     inside = sum(c.residual() == 0.0 for c in results)
-    print(f"{inside}/{len(results)} cells inside the paper's band (bumps {BUMP_BAND[0]}-{BUMP_BAND[1]} Hz, "
-          f"rapid stop {STOP} Hz +-10 %), {sum(c.fell for c in results)} falls")
+    bump, stop = band("forward_bump"), band("rapid_stop")
+    print(f"{inside}/{len(results)} cells inside the paper's band (bumps {bump[0]:.3f}-{bump[1]:.3f} Hz, "
+          f"rapid stop {stop[0]:.3f}-{stop[1]:.3f} Hz), {sum(c.fell for c in results)} falls")
 
 
 def scenario_values() -> dict:
@@ -264,9 +271,7 @@ def check(values: dict, subjects: str, conditions, repeats: int, out: str) -> in
     """The protocol at `values` through the node graph, analysed; the table simulated vs paper.
     Exit status 0 when every cell is inside its band with no fall, 1 otherwise."""
     from dicycle_analysis.report import analyse_protocol
-    base = {}
-    for name, v in values.items():
-        base.setdefault(FIT[name][0], {})[name] = v
+    base = as_base(values)
     start = time.monotonic()
     entries = [experiment.run(s, c, r, out, single_process=True, base=base)
                for s in subjects for c in conditions for r in range(1, repeats + 1)]

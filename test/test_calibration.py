@@ -1,5 +1,5 @@
-"""scripts/calibrate.py: the fit's in-process inner loop against the node graph, the manoeuvre
-checks that keep a fit from winning by not riding, and the calibrated scenario defaults."""
+"""scripts/calibrate.py: the fit's in-process inner loop against the node graph, and the
+manoeuvre checks that keep a fit from winning by not riding."""
 import json
 import math
 import os
