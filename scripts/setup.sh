@@ -79,9 +79,9 @@ build_workspace() {
       --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF \
       > "$ROOT/log/colcon-build.txt" 2>&1 || { tail -40 "$ROOT/log/colcon-build.txt" >&2; exit 1; }
   )
-  log "compiling the plant's numba kernels into their on-disk cache (first time: about 10 s)"
+  log "compiling the plant's equations (numba) into their on-disk cache (first time: about 10 s)"
   PYTHONPATH="$ROOT/install/dicycle_plant/lib/python3.11/site-packages${PYTHONPATH:+:$PYTHONPATH}" \
-    "$VENV/bin/python" -m dicycle_plant.fast
+    "$VENV/bin/python" -m dicycle_plant.equations
   echo "$want" > "$stamp"
 }
 

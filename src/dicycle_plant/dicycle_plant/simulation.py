@@ -1,9 +1,10 @@
 """Fixed-step integration of the plant with zero-order-hold inputs.
 
 The physics runs at ``physics_rate`` [Hz] (classic 4th-order Runge-Kutta); inputs are held
-constant over each call to :meth:`Simulator.advance`, which is one control period. The
-integration runs in the numba kernels of fast.py (the same equations as model.py, compiled)
-unless ``compiled=False`` or the terrain is not a built-in one.
+constant over each call to :meth:`Simulator.advance`, which is one control period. The whole
+period runs in equations.advance (compiled RK4 over the compiled equations) unless
+``compiled=False`` or the terrain is not a built-in one; then rk4_step integrates the model's
+f(t, x, u, params) in Python, over the same equations.
 """
 from __future__ import annotations
 
@@ -12,8 +13,9 @@ import math
 import numpy as np
 
 from .model import (FULL_STATE_NAMES, SIMPLIFIED_STATE_NAMES, FullModelParams,
-                    accelerations_for, dynamics_for, energy)
+                    accelerations_for, dynamics_for, energy, packed)
 from .params import ParameterError
+from .terrain import terrain_array
 
 
 class SimulationError(RuntimeError):
@@ -61,10 +63,16 @@ class Simulator:
         self.steps = 0
         self.inputs = np.zeros(3)
         self._outputs = None                   # of the current state; advance() clears it
-        self.kernel = None
-        if compiled:
-            from .fast import kernel_for     # numba loads only where a plant is simulated
-            self.kernel = kernel_for(params)
+        terrain = terrain_array(params.terrain)
+        self.compiled = compiled and terrain is not None
+        if self.compiled:
+            from . import equations          # numba loads only where a plant is simulated
+            self._advance = equations.advance
+            self._arrays = (packed(params), terrain)
+            # load the machine code now (from the disk cache: about 0.5 s), not in the first period
+            self._advance(self.x, np.zeros(3), *self._arrays, self.dt, 0)
+            self.energy()
+            self.accelerations()
 
     @property
     def time(self) -> float:
@@ -87,8 +95,8 @@ class Simulator:
         self.inputs = u
         self._outputs = None
         x, f, p, dt = self.x, self._f, self.params, self.dt
-        if self.kernel is not None:
-            x = self.kernel.advance(x, u, dt, n_steps)
+        if self.compiled:
+            x = self._advance(x, u, *self._arrays, dt, n_steps)
             self.steps += n_steps
         else:
             for _ in range(n_steps):
@@ -99,14 +107,10 @@ class Simulator:
         self.x = x
 
     def energy(self) -> float:
-        if self.kernel is not None:
-            return self.kernel.energy(self.x)
         return energy(self.x, self.params)
 
     def accelerations(self):
         """(q_ddot, WheelPath) at the current state and inputs."""
-        if self.kernel is not None:
-            return self.kernel.accelerations(self.x, self.inputs)
         return self._acc(self.x, self.inputs, self.params)
 
     def outputs(self) -> dict:

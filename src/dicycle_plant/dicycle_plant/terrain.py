@@ -9,13 +9,16 @@ offset by r along the ground normal:
     wheel rate  omega = rho w u_dot / r      (no slip: |c_dot| = omega r)
 
 rho > 0 (every concave part of the ground rounder than the wheel) keeps the contact unique;
-profiles that violate it are rejected.
+profiles that violate it are rejected. The formulas are in equations.py (bump_ground,
+wheel_path); this module holds the terrain objects. A terrain of your own needs only a
+``ground(u) -> Ground`` method; the built-in ones also pack into equations.py's terrain array.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
+
+import numpy as np
 
 from .params import ParameterError, _check
 
@@ -42,6 +45,11 @@ class WheelPath(NamedTuple):
     droll: float      # d(rho * w)/du [1/m]
     ground: Ground
 
+    @classmethod
+    def from_array(cls, w) -> "WheelPath":
+        """From equations.py's wheel path array."""
+        return cls(*(float(v) for v in w[:8]), ground=Ground(*(float(v) for v in w[8:12])))
+
 
 @dataclass(frozen=True)
 class FlatGround:
@@ -49,6 +57,10 @@ class FlatGround:
 
     def ground(self, u: float) -> Ground:
         return Ground(0.0, 0.0, 0.0, 0.0)
+
+    def array(self) -> np.ndarray:
+        """equations.py's terrain array."""
+        return np.zeros(5)
 
     def describe(self) -> dict:
         return {"type": "flat"}
@@ -77,20 +89,12 @@ class SpeedBump:
             raise ParameterError(f"bump exponent must be an integer in [4, 16], got {self.exponent!r}")
 
     def ground(self, u: float) -> Ground:
-        s = u - self.start
-        if s <= 0.0 or s >= self.length:
-            return Ground(0.0, 0.0, 0.0, 0.0)
-        a = math.pi / self.length
-        n = self.exponent
-        sn, cs = math.sin(a * s), math.cos(a * s)
-        p3 = sn ** (n - 3)
-        p1 = p3 * sn * sn
-        big = self.height
-        return Ground(big * p1 * sn,
-                      big * a * n * p1 * cs,
-                      big * a * a * n * (sn ** (n - 2) * ((n - 1) * cs * cs - sn * sn)),
-                      big * a ** 3 * n * ((n - 1) * (n - 2) * p3 * cs ** 3
-                                          - (3 * n - 2) * p1 * cs))
+        from .equations import bump_ground
+        return Ground(*bump_ground(self.height, self.length, self.start, float(self.exponent), u))
+
+    def array(self) -> np.ndarray:
+        """equations.py's terrain array."""
+        return np.array([1.0, self.height, self.length, self.start, float(self.exponent)])
 
     def max_concave_curvature(self) -> float:
         """Largest d2h/du2 of the profile [1/m] (sampled finely)."""
@@ -101,26 +105,25 @@ class SpeedBump:
                 "start": self.start, "exponent": self.exponent}
 
 
+def terrain_array(terrain):
+    """equations.py's terrain array of a built-in terrain, or None for any other terrain object."""
+    return terrain.array() if type(terrain) in (FlatGround, SpeedBump) else None
+
+
+def packed_path(terrain, u: float, radius: float) -> np.ndarray:
+    """equations.py's wheel path array at contact abscissa u [m] for a wheel of `radius` [m]."""
+    from . import equations
+    arr = terrain_array(terrain)
+    if arr is not None:
+        return equations.terrain_path(arr, u, radius)
+    out = np.empty(equations.PATH_SIZE)
+    equations.wheel_path(tuple(float(v) for v in terrain.ground(u)), u, radius, out)
+    return out
+
+
 def wheel_path(terrain, u: float, radius: float) -> WheelPath:
     """Wheel-centre position and its u-derivatives for contact abscissa u [m]."""
-    g = terrain.ground(u)
-    w2 = 1.0 + g.h1 * g.h1
-    w = math.sqrt(w2)
-    w3 = w2 * w
-    rho = 1.0 - radius * g.h2 / w3
-    drho = -radius * (g.h3 / w3 - 3.0 * g.h1 * g.h2 * g.h2 / (w3 * w2))
-    dw = g.h1 * g.h2 / w
-    return WheelPath(
-        cx=u - radius * g.h1 / w,
-        cz=g.h + radius / w,
-        dcx=rho,
-        dcz=rho * g.h1,
-        ddcx=drho,
-        ddcz=drho * g.h1 + rho * g.h2,
-        roll=rho * w,
-        droll=drho * w + rho * dw,
-        ground=g,
-    )
+    return WheelPath.from_array(packed_path(terrain, u, radius))
 
 
 def make_terrain(kind: str, bump_height: float = 0.05, bump_length: float = 1.20,
