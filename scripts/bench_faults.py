@@ -19,6 +19,8 @@ import sys
 import tempfile
 import time
 
+from graph import process_alive, state_rows
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GRAPH = os.path.join(ROOT, "scripts", "graph.py")
 LOOP_TOPICS = ("/state", "/clock", "/imu/data_raw", "/rider/imu/data_raw", "/wheel_encoder", "/tilt",
@@ -39,22 +41,6 @@ CASES = {
     "launcher_sigkill": (["--duration", "60"], None, ("launcher",)),
     "foreign_300Nm_realtime": (["--duration", "4", "--mode", "realtime"], "balanced", ("foreign",)),
 }
-
-
-def alive(pid) -> bool:
-    try:
-        with open(f"/proc/{pid}/status") as fh:
-            return "zombie" not in fh.read().lower()
-    except OSError:
-        return False
-
-
-def rows_of(run_dir) -> int:
-    try:
-        with open(os.path.join(run_dir, "state.csv")) as fh:
-            return sum(1 for _ in fh) - 1
-    except OSError:
-        return 0
 
 
 def lost_before_fault(bag) -> int | str:
@@ -106,7 +92,7 @@ def run_case(name, out_dir, domain):
     pids = {}
     if fault and fault[0] in ("kill", "launcher"):
         deadline = time.monotonic() + 120
-        while rows_of(run_dir) < 200 and time.monotonic() < deadline and proc.poll() is None:
+        while state_rows(run_dir) < 200 and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.02)
         with open(os.path.join(run_dir, "pids.json")) as fh:
             pids = json.load(fh)
@@ -121,9 +107,9 @@ def run_case(name, out_dir, domain):
         with open(os.path.join(run_dir, "pids.json")) as fh:
             pids = json.load(fh)
     deadline = time.monotonic() + 5.0
-    while any(alive(p) for p in pids.values()) and time.monotonic() < deadline:
+    while any(process_alive(p) for p in pids.values()) and time.monotonic() < deadline:
         time.sleep(0.05)
-    orphans = sum(alive(p) for p in pids.values())
+    orphans = sum(process_alive(p) for p in pids.values())
     verdict_line = next((ln for ln in out.splitlines() if ln.startswith("[graph] verdict:")), "(no verdict line)")
     try:
         with open(os.path.join(run_dir, "summary.json")) as fh:

@@ -32,7 +32,7 @@ RING = 4
 def echo(index: int, seconds: float) -> int:
     import rclpy
     from dicycle_msgs.msg import PlantState
-    from dicycle_plant.executors import make_executor
+    from dicycle_common.executors import make_executor
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 

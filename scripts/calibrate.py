@@ -100,7 +100,7 @@ def scenario(values: dict, subject: str, condition: str, repeat: int):
     """(duration [s], plant values, controller values) of one protocol cell with `values` over
     the scenario and the repeat's variability drawn around them (experiment.overrides)."""
     from dicycle_plant.config import PARAMETERS
-    from dicycle_plant.defaults import package_defaults
+    from dicycle_common.defaults import package_defaults
     _, duration, params, _, _ = experiment.overrides(subject, condition, repeat, as_base(values))
     plant = dict(package_defaults("dicycle_plant", "plant.yaml"), **params["plant"])
     plant = {k: float(x) if PARAMETERS[k][0] is float else x for k, x in plant.items()}
@@ -256,7 +256,7 @@ def print_cells(results, sens=None) -> None:
 
 def scenario_values() -> dict:
     """The fitted names' values in the protocol scenarios now (common.yaml, else package defaults)."""
-    from dicycle_plant.defaults import package_defaults
+    from dicycle_common.defaults import package_defaults
     common = experiment.load_yaml(os.path.join(experiment.SCENARIOS, "common.yaml"))
     controller = package_defaults("dicycle_controller", "controller.yaml")
     out = {}

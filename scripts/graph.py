@@ -229,7 +229,7 @@ def readers_of(topic: str, nodes, doc) -> int:
 
 
 def wait_readers(spec: NodeSpec, nodes, doc) -> str:
-    """The node's 'output:readers' list (dicycle_plant.output_gate): it opens its inputs (the
+    """The node's 'output:readers' list (dicycle_common.output_gate): it opens its inputs (the
     plant: publishes t = 0) only when every reader of its outputs in this run is matched on the
     writer's side, so nothing it publishes is lost to a reader still matching."""
     remap = dict(spec.remaps)
@@ -338,6 +338,24 @@ def _stop(children, grace):
         c.log.close()
 
 
+def process_alive(pid: int) -> bool:
+    """Whether process `pid` still runs (a zombie has ended) [Linux /proc]."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return "zombie" not in fh.read().lower()
+    except OSError:
+        return False
+
+
+def state_rows(run_dir) -> int:
+    """Rows the plant has written to the run's state.csv so far (0 before it exists)."""
+    try:
+        with open(os.path.join(run_dir, "state.csv")) as fh:
+            return sum(1 for _ in fh) - 1
+    except OSError:
+        return 0
+
+
 def failure_reason(log_path: str) -> str:
     """The line of a node's log that says why it stopped: a 'bad parameter' or error line, else
     the last line (e.g. a traceback's exception)."""
@@ -405,7 +423,7 @@ def run_single_process(nodes, params_file, run_dir, stop: Stop) -> Outcome:
     import importlib
 
     import rclpy
-    from dicycle_plant.executors import make_executor
+    from dicycle_common.executors import make_executor
 
     rclpy.init(args=None)
     executor = make_executor()
@@ -451,7 +469,7 @@ def run_summary(run_dir: str, outcome: Outcome, nodes, wall: float, stop: Stop, 
     csv_path = os.path.join(run_dir, "state.csv")
     if os.path.exists(csv_path):
         try:
-            from dicycle_plant.summary import SETTLE_BAND_DEG, summarize
+            from dicycle_common.summary import SETTLE_BAND_DEG, summarize
             summary["state"] = summarize(csv_path)
             summary["state"]["settle_band_deg"] = SETTLE_BAND_DEG
         except (ImportError, ValueError) as err:

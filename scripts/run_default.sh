@@ -15,7 +15,7 @@ RUN="$ROOT/runs/$(date +%Y%m%d-%H%M%S)-default"
 code=0
 python "$ROOT/scripts/graph.py" --run-dir "$RUN" --state-csv "$@" || code=$?
 if [ -s "$RUN/state.csv" ]; then
-  python -m dicycle_plant.summary "$RUN/state.csv"
+  python -m dicycle_common.summary "$RUN/state.csv"
 fi
 grep -h "plant finished" "$RUN"/plant.log "$RUN"/graph.log 2>/dev/null | sed 's/.*\]: /  /' || true
 echo "output: $RUN/state.csv; verdict and figures: $RUN/summary.json; parameters: $RUN/params.yaml; logs: $RUN/*.log"

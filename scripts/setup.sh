@@ -70,6 +70,12 @@ build_workspace() {
     return 0
   fi
   log "colcon build (about 30 s)"
+  # A module moved or deleted in src/ must not live on in an earlier build of its Python package.
+  local pkg
+  for pkg in "$ROOT"/src/*/setup.py; do
+    pkg=$(basename "$(dirname "$pkg")")
+    rm -rf "$ROOT/build/$pkg/build" "$ROOT/install/$pkg/lib/python3.11/site-packages/$pkg"
+  done
   (
     cd "$ROOT"
     export CMAKE_PREFIX_PATH="$VENV" AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH"
@@ -80,7 +86,7 @@ build_workspace() {
       > "$ROOT/log/colcon-build.txt" 2>&1 || { tail -40 "$ROOT/log/colcon-build.txt" >&2; exit 1; }
   )
   log "compiling the plant's equations (numba) into their on-disk cache (first time: about 10 s)"
-  PYTHONPATH="$ROOT/install/dicycle_plant/lib/python3.11/site-packages${PYTHONPATH:+:$PYTHONPATH}" \
+  PYTHONPATH="$ROOT/install/dicycle_plant/lib/python3.11/site-packages:$ROOT/install/dicycle_common/lib/python3.11/site-packages${PYTHONPATH:+:$PYTHONPATH}" \
     "$VENV/bin/python" -m dicycle_plant.equations
   echo "$want" > "$stamp"
 }

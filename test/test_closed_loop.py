@@ -132,7 +132,7 @@ def simulated_swing_hz(plant_values, k1, k3, k4, pitch0=0.02, seconds=12.0):
     """Damped swing frequency of the nonlinear loop (100 Hz hold, as the graph runs) from the
     pitch's zero crossings after a small initial tilt."""
     from dicycle_plant.config import PARAMETERS, PlantConfig
-    from dicycle_plant.defaults import package_defaults
+    from dicycle_common.defaults import package_defaults
     values = dict(package_defaults("dicycle_plant", "plant.yaml"), initial_pitch=pitch0, **plant_values)
     values = {k_: float(v) if PARAMETERS[k_][0] is float else v for k_, v in values.items()}
     loop = PlantLoop(PlantConfig.from_values(values))

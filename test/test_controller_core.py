@@ -8,7 +8,7 @@ from dicycle_controller.controller_config import settings_from_values
 from dicycle_controller.law import BalanceGains, GainError
 from dicycle_controller.supervisor import (BALANCING, FALLEN, OFF, PUSHBACK, SAFE_STOP, STANDBY,
                                            OperatingRules, RuleError)
-from dicycle_plant.params import ParameterError
+from dicycle_common.errors import ParameterError
 
 H = 0.01
 

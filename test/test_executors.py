@@ -7,7 +7,7 @@ import pytest
 from ros_helpers import spin_until
 
 import rclpy
-from dicycle_plant.executors import LeanExecutor, make_executor
+from dicycle_common.executors import LeanExecutor, make_executor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node

@@ -1,5 +1,5 @@
 """StampPairing: a sample waits for the side sample of its stamp, then for nothing once absent."""
-from dicycle_plant.pairing import StampPairing
+from dicycle_common.pairing import StampPairing
 
 
 def test_samples_wait_for_their_side_sample_in_order_and_the_first_decides_absence():

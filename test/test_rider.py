@@ -12,7 +12,7 @@ from dicycle_plant.loop import PlantLoop
 from dicycle_plant.model import FullModelParams
 from dicycle_plant.params import ParameterError, rider_preset
 from dicycle_plant.rider import PosturalParams, PosturalRider
-from dicycle_plant.ros_params import package_defaults
+from dicycle_common.ros_params import package_defaults
 from dicycle_plant.simulation import initial_state
 
 H = 0.01

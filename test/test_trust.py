@@ -17,6 +17,7 @@ from dicycle_msgs.msg import PlantState, RiderTorque, WheelTorque
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from graph import process_alive, state_rows
 from ros_helpers import executable, finish, graph_process, node_process, spin_until
 
 from dicycle_analysis.bags import custom_data, read_messages
@@ -90,22 +91,6 @@ def wait_exited(pids, timeout) -> list:
             os.close(fd)
 
 
-def state_rows(run_dir) -> int:
-    try:
-        with open(run_dir / "state.csv") as fh:
-            return sum(1 for _ in fh) - 1
-    except OSError:
-        return 0
-
-
-def alive(pid) -> bool:
-    try:
-        with open(f"/proc/{pid}/status") as fh:
-            return "zombie" not in fh.read().lower()
-    except OSError:
-        return False
-
-
 def test_a_fall_ends_the_run_with_its_verdict_and_a_non_zero_exit_code(tmp_path):
     code, out = run_graph(tmp_path, "--duration", "8", "-p", "controller.k3:=-5.0")
     assert code == 3, out
@@ -143,7 +128,7 @@ def test_a_killed_node_ends_a_lockstep_run_within_2_s_naming_it(tmp_path, victim
     assert f"node {victim} died (killed by signal 9)" in out
     assert took <= 2.0, took
     assert summary(tmp_path)["verdict"] == "node died"
-    assert not [name for name, pid in pids.items() if alive(pid)]
+    assert not [name for name, pid in pids.items() if process_alive(pid)]
 
 
 def test_a_refused_parameter_ends_the_graph_and_the_terminal_says_why(tmp_path):

@@ -6,7 +6,7 @@ import pytest
 
 from dicycle_plant.config import PARAMETERS, PlantConfig
 from dicycle_plant.loop import PlantLoop
-from dicycle_plant.defaults import package_defaults
+from dicycle_common.defaults import package_defaults
 from dicycle_plant.verdict import Deadlines, Verdict, fall_reason
 
 NS = 1_000_000_000

@@ -32,7 +32,7 @@ def _name(callback) -> str:
 
 def _install():
     import rclpy.publisher
-    from dicycle_plant import executors
+    from dicycle_common import executors
 
     publish = rclpy.publisher.Publisher.publish
 

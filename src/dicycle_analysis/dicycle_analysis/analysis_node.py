@@ -15,9 +15,9 @@ import math
 import sys
 
 from dicycle_msgs.msg import PlantState, ResonanceMargin, SwingFrequency, TiltEstimate
-from dicycle_plant.node_main import run_node
-from dicycle_plant.params import ParameterError
-from dicycle_plant.ros_params import declare_from_table, package_defaults, refuse_live_changes
+from dicycle_common.node_main import node_main
+from dicycle_common.errors import ParameterError
+from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Imu
@@ -168,8 +168,7 @@ def margin_message(loop, paper, header, parameters_source: str, source: str) -> 
     return out
 
 
-def main(args=None):
-    return run_node("analysis", AnalysisNode, args=args)
+main = node_main(AnalysisNode, "analysis")
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ from scipy import signal
 
 from dicycle_plant.config import PARAMETERS as PLANT_PARAMETERS
 from dicycle_plant.config import PlantConfig
-from dicycle_plant.defaults import package_defaults
+from dicycle_common.defaults import package_defaults
 from dicycle_plant.linear import full_second_order, simplified_second_order
 from dicycle_plant.model import FullModelParams
 

@@ -21,7 +21,7 @@ from dicycle_estimator.tracker import AxisMap
 from dicycle_plant.config import PARAMETERS as PLANT_PARAMETERS
 from dicycle_plant.config import PlantConfig
 from dicycle_plant.model import FullModelParams, SimplifiedModelParams
-from dicycle_plant.defaults import package_defaults
+from dicycle_common.defaults import package_defaults
 
 from .resonance import PendulumTerms, margins
 from .spectrum import BOOTSTRAP, derivative, swing_frequency

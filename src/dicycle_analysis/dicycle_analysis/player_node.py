@@ -14,11 +14,11 @@ import time
 
 import rclpy
 from builtin_interfaces.msg import Time
-from dicycle_plant.executors import make_executor
-from dicycle_plant.params import ParameterError
-from dicycle_plant.ros_params import declare_from_table, package_defaults, refuse_live_changes
+from dicycle_common.executors import make_executor
+from dicycle_common.node_main import node_main
+from dicycle_common.errors import ParameterError
+from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -116,12 +116,12 @@ class PlayerNode(Node):
         self.get_logger().info(f"replaying {len(self.messages)} messages on {sorted(self.pubs)} "
                                f"from {v['bag_path']} at rate {v['rate']:g}")
 
-    def wait_for_subscribers(self, executor) -> bool:
+    def wait_for_subscribers(self, executor, stop=()) -> bool:
         need = self.v["wait_for_subscribers"]
         if need <= 0:
             return True
         deadline = time.monotonic() + self.v["wait_timeout"]
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and not stop:
             if self._subscribers_ready(need):
                 return True
             executor.spin_once(timeout_sec=0.05)
@@ -142,16 +142,33 @@ class PlayerNode(Node):
             if not pub.wait_for_all_acked(Duration(seconds=timeout)):
                 self.get_logger().warn(f"{pub.topic_name}: not every reader acknowledged within {timeout:g} s")
 
-    def play(self, executor) -> None:
+    def run(self, stop) -> int:
+        """Wait for the subscribers, replay, wait for the acknowledgements; the exit code is 3
+        when the bag was damaged (what could be read was replayed), else 0."""
+        executor = make_executor()
+        executor.add_node(self)
+        ready = self.wait_for_subscribers(executor, stop)
+        if stop:
+            self.get_logger().info("stopped by a signal before the replay began")
+            return 0
+        if not ready:
+            self.get_logger().warn("not every subscriber matched within wait_timeout; playing anyway")
+        self.play(executor, stop)
+        self.flush()
+        self.get_logger().info(f"published {self.published} messages" + (f"; {self.damage}" if self.damage else ""))
+        return 3 if self.damage else 0
+
+    def play(self, executor, stop=()) -> None:
+        """Publish the bag's messages (at `rate`, looping if asked) until done or `stop`."""
         rate = self.v["rate"]
         while True:
             t0_bag, t0_wall = self.messages[0].stamp_ns, time.monotonic()
             for m in self.messages:
                 if rate > 0.0:
                     due = t0_wall + (m.stamp_ns - t0_bag) / 1e9 / rate
-                    while time.monotonic() < due:
+                    while time.monotonic() < due and not stop:
                         executor.spin_once(timeout_sec=min(0.05, max(0.0, due - time.monotonic())))
-                if not rclpy.ok():
+                if stop or not rclpy.ok():
                     return
                 if self.clock_pub is not None:
                     self.clock_pub.publish(Clock(clock=Time(sec=m.stamp_ns // 1_000_000_000,
@@ -162,30 +179,7 @@ class PlayerNode(Node):
                 return
 
 
-def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = PlayerNode()
-        executor = make_executor()
-        executor.add_node(node)
-        if not node.wait_for_subscribers(executor):
-            node.get_logger().warn("not every subscriber matched within wait_timeout; playing anyway")
-        node.play(executor)
-        node.flush()
-        node.get_logger().info(f"published {node.published} messages" + (f"; {node.damage}" if node.damage else ""))
-        code = 3 if node.damage else 0
-    except ParameterError as err:
-        print(f"player: {err}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+main = node_main(PlayerNode, "player", work=PlayerNode.run)
 
 
 if __name__ == "__main__":

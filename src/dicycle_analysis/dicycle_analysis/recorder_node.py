@@ -13,20 +13,16 @@ the operating system, so a recorder killed with SIGKILL loses at most that last 
 from __future__ import annotations
 
 import json
-import signal
 import sys
 import time
 
-import rclpy
-from dicycle_plant.executors import make_executor
-from dicycle_plant.output_gate import OutputGate, matched_writers
-from dicycle_plant.params import ParameterError
-from dicycle_plant.ros_params import declare_from_table, package_defaults, refuse_live_changes
+from dicycle_common.node_main import node_main
+from dicycle_common.output_gate import OutputGate, matched_writers
+from dicycle_common.errors import ParameterError
+from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from .bags import message_class as get_message
 from .bags import BEST_EFFORT_TOPICS, DICYCLE_TOPICS, BagError, BagWriter
@@ -125,38 +121,13 @@ class RecorderNode(Node):
             self.get_logger().info(f"bag {self.bag.path} closed: {counts}")
 
 
-def main(args=None):
-    # SIGINT/SIGTERM do not shut rclpy down at once: the recorder first drains what is still
-    # arriving (until nothing came for `DRAIN` s), then closes the bag
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"at": None}
+def drained(node: RecorderNode, stop) -> bool:
+    """After SIGINT/SIGTERM the recorder goes on until nothing arrived for DRAIN s, then ends
+    (and closes the bag)."""
+    return bool(stop) and time.monotonic() - max(stop.at, node.last_write) > DRAIN
 
-    def on_signal(*_):
-        stop["at"] = stop["at"] or time.monotonic()
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    node = None
-    code = 0
-    try:
-        node = RecorderNode()
-        executor = make_executor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-            if stop["at"] is not None and time.monotonic() - max(stop["at"], node.last_write) > DRAIN:
-                break
-    except ParameterError as err:
-        print(f"recorder: bad parameter: {err}", file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+main = node_main(RecorderNode, "recorder", until=drained, stop_at_once=False, close=RecorderNode.close)
 
 
 if __name__ == "__main__":

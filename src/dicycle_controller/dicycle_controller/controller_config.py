@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dicycle_plant.params import ParameterError
+from dicycle_common.errors import ParameterError
 
 from .controller import ControllerSettings
 from .law import BalanceGains, GainError
@@ -35,7 +35,7 @@ PARAMETERS = {
     "command_token": (int, "-", "WheelTorque token the plant obeys (scripts/graph.py draws one per run)",
                       0, 2 ** 63 - 1),
     "wait_readers": (str, "", "'wheel_torque:N,controller_status:M': matched readers each output needs before "
-                     "the node subscribes to tilt and wheel_encoder (dicycle_plant.output_gate), '' = none", None, None),
+                     "the node subscribes to tilt and wheel_encoder (dicycle_common.output_gate), '' = none", None, None),
 }
 
 LIVE = ("mode", "k1", "k2", "k3", "k4", "torque_constant", "max_current", "max_torque", "max_torque_rate",

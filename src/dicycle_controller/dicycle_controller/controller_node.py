@@ -20,12 +20,12 @@ import sys
 import time
 
 from dicycle_msgs.msg import ControllerStatus, RiderTorque, TiltEstimate, WheelTorque
-from dicycle_plant.output_gate import OutputGate, parse_wait_readers
-from dicycle_plant.params import ParameterError
-from dicycle_plant.pairing import StampPairing
-from dicycle_plant.ros_params import declare_from_table, package_defaults
+from dicycle_common.output_gate import OutputGate, parse_wait_readers
+from dicycle_common.errors import ParameterError
+from dicycle_common.pairing import StampPairing
+from dicycle_common.ros_params import declare_from_table, package_defaults
 from rcl_interfaces.msg import SetParametersResult
-from dicycle_plant.node_main import run_node
+from dicycle_common.node_main import node_main
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -217,8 +217,7 @@ class ControllerNode(Node):
         self.status_pub.publish(status)
 
 
-def main(args=None):
-    return run_node("controller", ControllerNode, args=args)
+main = node_main(ControllerNode, "controller")
 
 
 if __name__ == "__main__":

@@ -11,9 +11,9 @@ from __future__ import annotations
 import sys
 
 from dicycle_msgs.msg import RiderTorque
-from dicycle_plant.node_main import run_node
-from dicycle_plant.params import ParameterError
-from dicycle_plant.ros_params import declare_from_table, package_defaults, refuse_live_changes
+from dicycle_common.node_main import node_main
+from dicycle_common.errors import ParameterError
+from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -58,8 +58,7 @@ class RiderProfileNode(Node):
         self.pub.publish(out)
 
 
-def main(args=None):
-    return run_node("rider_profile", RiderProfileNode, args=args)
+main = node_main(RiderProfileNode, "rider_profile")
 
 
 if __name__ == "__main__":

@@ -9,31 +9,27 @@ from __future__ import annotations
 import sys
 
 from dicycle_msgs.msg import PlantState, WheelTorque
-from dicycle_plant.params import ParameterError
-from dicycle_plant.ros_params import declare_from_table, package_defaults
-from dicycle_plant.summary import StateCsvWriter
-from dicycle_plant.node_main import run_node
+from dicycle_common.errors import ParameterError
+from dicycle_common.ros_params import declare_from_table, package_defaults
+from dicycle_common.summary import StateCsvWriter
+from dicycle_common.node_main import node_main
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from .controller_config import PARAMETERS as CONTROLLER_PARAMETERS
 from .law import BalanceGains, GainError
 from .scripted import TorqueScript
 
+# the balance law's gains and limits as the controller declares them (one table)
 PARAMETERS = {
     "profile": (str, "", "'balance', 'zero', 'constant' or 'sine'", None, None),
-    "k1": (float, "A/rad", "current per tilt", -1e5, 1e5),
-    "k2": (float, "A/rad^3", "current per tilt cubed", -1e5, 1e5),
-    "k3": (float, "A·s/rad", "current per tilt rate", -1e5, 1e5),
-    "k4": (float, "A·s/rad", "current per wheel rate", -1e5, 1e5),
-    "torque_constant": (float, "N·m/A", "wheel torque per motor current k", 1e-6, 1e4),
-    "max_current": (float, "A", "motor current limit", 1e-6, 1e4),
-    "max_torque": (float, "N·m", "wheel torque limit", 1e-6, 1e4),
+    **{name: CONTROLLER_PARAMETERS[name] for name in ("k1", "k2", "k3", "k4", "torque_constant",
+                                                       "max_current", "max_torque")},
     "amplitude": (float, "N·m", "constant torque or sine amplitude", -1e4, 1e4),
     "frequency": (float, "Hz", "sine frequency", 0.0, 1e3),
     "record_csv": (str, "", "CSV file for every received state, '' = none", None, None),
     "command_token": (int, "-", "WheelTorque token, as the plant's command_token", 0, 2 ** 63 - 1),
 }
-
 
 
 class ScriptedTorqueNode(Node):
@@ -71,8 +67,7 @@ class ScriptedTorqueNode(Node):
             self._csv.close()
 
 
-def main(args=None):
-    return run_node("scripted_torque", ScriptedTorqueNode, close=lambda node: node.close(), args=args)
+main = node_main(ScriptedTorqueNode, "scripted_torque", close=ScriptedTorqueNode.close)
 
 
 if __name__ == "__main__":

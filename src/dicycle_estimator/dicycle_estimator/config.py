@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dicycle_plant.output_gate import parse_wait_readers
+from dicycle_common.output_gate import parse_wait_readers
 
 from .complementary import ComplementaryFilter, ComplementaryGains
 from .imu import ImuConfig
@@ -68,7 +68,7 @@ ESTIMATOR_PARAMETERS = {
     "lever_arm": (float, "m", "encoder-aided Kalman: accelerometer height above the pitch pivot (axle) along the "
                   "sensor's up axis, for the rotation's tangential and centripetal terms; 0 = none", -5.0, 5.0),
     "wait_readers": (str, "", "'tilt:N,imu/data:M': matched readers each output needs before the node "
-                     "subscribes to its inputs (the loop's start gate, dicycle_plant.output_gate), '' = none",
+                     "subscribes to its inputs (the loop's start gate, dicycle_common.output_gate), '' = none",
                      None, None),
 }
 

@@ -1,7 +1,7 @@
 """Parameter defaults of this package's nodes, read from its installed YAML files."""
 from __future__ import annotations
 
-from dicycle_plant.defaults import package_defaults
+from dicycle_common.defaults import package_defaults
 
 
 def node_defaults(*files: str) -> dict:

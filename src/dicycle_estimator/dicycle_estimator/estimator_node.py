@@ -16,14 +16,14 @@ import time
 
 import numpy as np
 from dicycle_msgs.msg import TiltEstimate
-from dicycle_plant.node_main import run_node
+from dicycle_common.node_main import node_main
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState
 
-from dicycle_plant.output_gate import OutputGate, parse_wait_readers
-from dicycle_plant.pairing import StampPairing
-from dicycle_plant.ros_params import declare_from_table, refuse_live_changes
+from dicycle_common.output_gate import OutputGate, parse_wait_readers
+from dicycle_common.pairing import StampPairing
+from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 
 from .config import ESTIMATOR_PARAMETERS, SENSOR_PARAMETERS, EstimatorConfig
 from .defaults import node_defaults
@@ -156,8 +156,7 @@ class EstimatorNode(Node):
             self.imu_pub.publish(orientation_message(msg, est, self.body_sensor))
 
 
-def main(args=None):
-    return run_node("estimator", EstimatorNode, args=args)
+main = node_main(EstimatorNode, "estimator")
 
 
 if __name__ == "__main__":

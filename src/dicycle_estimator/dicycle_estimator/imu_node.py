@@ -14,13 +14,13 @@ import sys
 
 import numpy as np
 from dicycle_msgs.msg import PlantState
-from dicycle_plant.node_main import run_node
+from dicycle_common.node_main import node_main
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
-from dicycle_plant.output_gate import OutputGate
-from dicycle_plant.ros_params import declare_from_table, refuse_live_changes
+from dicycle_common.output_gate import OutputGate
+from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 
 from .config import IMU_PARAMETERS, SENSOR_PARAMETERS, ImuNodeConfig
 from .defaults import node_defaults
@@ -104,8 +104,7 @@ class ImuNode(Node):
             self.published += 1
 
 
-def main(args=None):
-    return run_node("imu", ImuNode, args=args)
+main = node_main(ImuNode, "imu")
 
 
 if __name__ == "__main__":

@@ -8,11 +8,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
+from dicycle_common.errors import ParameterError
+
 GRAVITY = 9.80665  # standard gravity [m/s^2]
-
-
-class ParameterError(ValueError):
-    """A physical parameter is missing, not finite or out of its physical range."""
 
 
 def _check(name: str, value: float, unit: str, low: float, high: float,

@@ -23,13 +23,13 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from .config import PARAMETERS, PlantConfig
-from .node_main import run_node
+from dicycle_common.node_main import node_main
 from .loop import NS, PlantLoop
-from .output_gate import OutputGate, parse_wait_readers
+from dicycle_common.output_gate import OutputGate, parse_wait_readers
 from .params import ParameterError
-from .ros_params import declare_from_table, package_defaults, refuse_live_changes
+from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from .simulation import SimulationError
-from .summary import StateCsvWriter
+from dicycle_common.summary import StateCsvWriter
 from .verdict import ACTIVE_STATES, SAFE_STATES, Deadlines, Verdict, fall_reason, state_name, terrain_note
 
 
@@ -371,28 +371,31 @@ class PlantNode(Node):
         arr.header.stamp = to_time(self.loop.stamp_ns)
         self.diag_pub.publish(arr)
 
+    def finish(self, stopped: bool) -> int:
+        """After the run: stop taking commands, hand over the final state, write and say the
+        verdict; the exit code is the verdict's (docs/verdicts.md). Stopped by a signal: 0, no
+        verdict."""
+        if stopped and not self.done:
+            return 0
+        self.stop_taking_commands()
+        self._publish_diagnostics()
+        if not self.failed:
+            self.flush_outputs()
+            self.get_logger().info(self.finish_summary())
+        result = self.result()
+        self.write_result()
+        for note in result["notes"]:
+            self.get_logger().warn(note)
+        self.get_logger().info(f"verdict: {result['verdict_line']} (exit code {result['exit_code']})")
+        return result["exit_code"]
 
-def finish(node: PlantNode, stopped: bool) -> int:
-    """After the run: stop taking commands, hand over the final state, write and say the verdict;
-    the exit code is the verdict's (docs/verdicts.md). Stopped by a signal: 0, no verdict."""
-    if stopped and not node.done:
-        return 0
-    node.stop_taking_commands()
-    node._publish_diagnostics()
-    if not node.failed:
-        node.flush_outputs()
-        node.get_logger().info(node.finish_summary())
-    result = node.result()
-    node.write_result()
-    for note in result["notes"]:
-        node.get_logger().warn(note)
-    node.get_logger().info(f"verdict: {result['verdict_line']} (exit code {result['exit_code']})")
-    return result["exit_code"]
+    def close_csv(self) -> None:
+        if self.csv:
+            self.csv.close()
 
 
-def main(args=None):
-    return run_node("plant", PlantNode, until=lambda node: node.done, finish=finish,
-                    close=lambda node: node.csv and node.csv.close(), args=args)
+main = node_main(PlantNode, "plant", until=lambda node, _stop: node.done, finish=PlantNode.finish,
+                 close=PlantNode.close_csv)
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 from rclpy.parameter import Parameter
 
 from .defaults import package_defaults  # noqa: F401  (the nodes import it from here)
-from .params import ParameterError
+from .errors import ParameterError
 
 ALWAYS_KNOWN = ("use_sim_time",)
 

@@ -13,7 +13,7 @@ remapping); scripts/graph.py fills it from the run's nodes.
 """
 from __future__ import annotations
 
-from .params import ParameterError
+from .errors import ParameterError
 
 
 def parse_wait_readers(text: str, outputs) -> dict:

@@ -1,0 +1,1 @@
+"""Node glue shared by every dicycle package: how nodes declare parameters, spin, start and end."""

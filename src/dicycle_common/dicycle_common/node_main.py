@@ -1,0 +1,80 @@
+"""The one main() of the dicycle nodes (node glue, rclpy), after ros2/demos' talker: init,
+construct, spin, clean up, and an exit code a launcher can act on.
+
+SIGINT and SIGTERM set a flag that the spin loop checks every 0.1 s, instead of rclpy's own
+signal handler: that handler triggers a guard condition from the signal, and when the signal
+arrives while the executor shuts down it logs "rcl_trigger_guard_condition() failed" at ERROR
+level (seen at the end of a normal run in CI). The node then ends its spin and is destroyed as
+on any other end.
+
+Exit codes: 0 (a normal end, or stopped by a signal), 2 (the node refused its parameters: any
+domain error, which subclasses ValueError, raised while it is built), or what `finish` or
+`work` returns. Each node file ends with its one line, e.g. ``main = node_main(ImuNode, "imu")``.
+"""
+from __future__ import annotations
+
+import signal
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
+
+from .executors import spin
+
+
+class StopRequest:
+    """Set by SIGINT or SIGTERM: true once a stop was asked for; `at` is when [monotonic s]."""
+
+    def __init__(self):
+        self.at = None
+
+    def __bool__(self) -> bool:
+        return self.at is not None
+
+    def __call__(self, _signum, _frame) -> None:
+        self.at = self.at or time.monotonic()
+
+
+def run_node(name: str, make_node, *, until=None, finish=None, close=None, work=None,
+             stop_at_once: bool = True, args=None) -> int:
+    """Build the node with make_node(), spin it until a signal (or until(node, stop)), then
+    finish(node, stopped) -> exit code (default 0), close(node), destroy it, shut rclpy down.
+
+    work(node, stop) -> exit code runs instead of the spin, for a node that does one job and
+    ends (the player); it watches `stop` itself. stop_at_once=False leaves the end after a
+    signal to `until` (the recorder drains what still arrives)."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = StopRequest()
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    try:
+        try:
+            node = make_node()
+        except ValueError as err:          # ParameterError, SensorError, ...: refused at start
+            print(f"{name}: bad parameter: {err}", file=sys.stderr)
+            return 2
+        if work is not None:
+            return work(node, stop)
+        spin(node, until=lambda: (stop_at_once and bool(stop)) or (until is not None and until(node, stop)))
+        return finish(node, bool(stop)) if finish is not None else 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if node is not None:
+            if close is not None:
+                close(node)
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def node_main(node_class, name: str, **options):
+    """The console-script main(args=None) of a node class: run_node with the class as builder."""
+    def main(args=None) -> int:
+        return run_node(name, node_class, args=args, **options)
+
+    main.__doc__ = f"Run the {name} node (dicycle_common.node_main.run_node)."
+    return main

@@ -1,0 +1,104 @@
+"""The structure docs/architecture.md describes: pure cores free of rclpy, one entry point for
+every node, node glue in dicycle_common, the physics only in the plant."""
+from __future__ import annotations
+
+import ast
+import importlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+
+SRC = Path(ROOT, "src")
+PURE = {
+    "dicycle_common": ("errors", "defaults", "pairing", "summary"),
+    "dicycle_plant": ("params", "equations", "terrain", "model", "linear", "simulation", "rider",
+                      "loop", "verdict", "config"),
+    "dicycle_estimator": ("sensors", "imu", "mount", "kalman", "complementary", "tracker", "config",
+                          "defaults"),
+    "dicycle_controller": ("law", "supervisor", "controller", "scripted", "profiles", "controller_config",
+                           "ground_truth_run"),
+    "dicycle_analysis": ("bags", "spectrum", "resonance", "closed_loop", "pipeline", "report", "figures"),
+}
+NODES = {
+    "dicycle_plant": ("plant_node",),
+    "dicycle_estimator": ("imu_node", "estimator_node"),
+    "dicycle_controller": ("controller_node", "scripted_torque_node", "rider_profile_node"),
+    "dicycle_analysis": ("recorder_node", "player_node", "analysis_node"),
+}
+# what a module outside the plant may take from it: the physics
+PLANT_PHYSICS = {"params", "equations", "terrain", "model", "linear", "simulation", "rider", "config",
+                 "loop", "verdict"}
+
+
+def modules_of(package):
+    return sorted(p.stem for p in (SRC / package / package).glob("*.py") if p.stem != "__init__")
+
+
+def test_every_module_is_either_pure_or_a_node_or_named_glue():
+    glue = {"ros_params", "executors", "node_main", "output_gate"}
+    for package in PURE:
+        listed = set(PURE[package]) | set(NODES.get(package, ())) | (glue if package == "dicycle_common" else set())
+        assert set(modules_of(package)) == listed, package
+
+
+@pytest.mark.parametrize("package", PURE)
+def test_pure_modules_load_no_rclpy(package):
+    code = (f"import importlib, json, sys\n"
+            f"for m in {PURE[package]!r}:\n"
+            f"    importlib.import_module('{package}.' + m)\n"
+            f"print(json.dumps(sorted(k for k in sys.modules if k == 'rclpy' or k.startswith('rclpy.'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert json.loads(out.stdout) == []
+
+
+@pytest.mark.parametrize("module", [f"{p}.{m}" for p, ms in NODES.items() for m in ms])
+def test_every_node_starts_through_node_main(module):
+    main = importlib.import_module(module).main
+    assert main.__module__ == "dicycle_common.node_main" and main.__qualname__ == "node_main.<locals>.main"
+
+
+def imported_modules(path: Path):
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            yield node.module, [a.name for a in node.names]
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name, []
+
+
+def test_outside_the_plant_only_its_physics_is_imported():
+    offenders = []
+    for path in sorted(SRC.glob("dicycle_*/dicycle_*/*.py")) + sorted(Path(ROOT, "scripts").glob("*.py")):
+        if path.parent.name == "dicycle_plant":
+            continue
+        for module, names in imported_modules(path):
+            parts = module.split(".")
+            if parts[0] != "dicycle_plant":
+                continue
+            used = parts[1:2] or names
+            offenders += [f"{path.relative_to(ROOT)}: dicycle_plant.{m}" for m in used if m not in PLANT_PHYSICS]
+    assert offenders == []
+
+
+LAYERS = {   # package: the dicycle packages it may import (docs/architecture.md, package graph)
+    "dicycle_common": set(),
+    "dicycle_plant": {"dicycle_common", "dicycle_msgs"},
+    "dicycle_estimator": {"dicycle_common", "dicycle_msgs", "dicycle_plant"},
+    "dicycle_controller": {"dicycle_common", "dicycle_msgs", "dicycle_plant"},
+    "dicycle_analysis": {"dicycle_common", "dicycle_msgs", "dicycle_plant", "dicycle_estimator"},
+}
+
+
+@pytest.mark.parametrize("package", LAYERS)
+def test_no_import_runs_back_up_the_package_graph(package):
+    for path in sorted((SRC / package / package).glob("*.py")):
+        for module, _ in imported_modules(path):
+            root = module.split(".")[0]
+            assert not root.startswith("dicycle_") or root == package or root in LAYERS[package], \
+                f"{path.name} imports {module}"
