@@ -2,6 +2,7 @@
 
     python scripts/experiment.py --subject A --condition forward_bump --repeat 1 [--out runs/protocol]
                                  [--duration S] [--storage mcap|sqlite3] [--single-process]
+                                 [--engine graph|batch]
 
 The condition is config/scenarios/<condition>.yaml over config/scenarios/common.yaml over
 config/graph.yaml. The repeat's seed (stable: crc32 of subject/condition/repeat) sets the sensor
@@ -95,7 +96,7 @@ def outcome(run_dir: str, code: int) -> dict:
 
 
 def run(subject, condition, repeat, out, duration=None, storage="mcap", single_process=False, env=None,
-        base=None) -> dict:
+        base=None, engine="graph") -> dict:
     seed, scen_duration, params, draws, description = overrides(subject, condition, repeat, base)
     duration = scen_duration if duration is None else duration
     run_dir = os.path.join(out, f"{subject}_{condition}_r{repeat}")
@@ -107,7 +108,9 @@ def run(subject, condition, repeat, out, duration=None, storage="mcap", single_p
     cmd = [sys.executable, os.path.join(ROOT, "scripts", "graph.py"), "--run-dir", run_dir, "--state-csv",
            "--record", bag, "--storage", storage, "--duration", str(duration), "--seed", str(seed % 100000),
            "--metadata", json.dumps(meta)]
-    if single_process:
+    if engine == "batch":
+        cmd += ["--engine", "batch"]
+    elif single_process:
         cmd.append("--single-process")
     for node, values in params.items():
         for name, value in values.items():
@@ -118,7 +121,7 @@ def run(subject, condition, repeat, out, duration=None, storage="mcap", single_p
         code = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
     entry = {"subject": subject, "condition": condition, "repeat": repeat, "seed": seed, "duration_s": duration,
              "bag": os.path.relpath(bag, out), "storage": storage, "parameters": params,
-             "rider_variability": draws, "wall_time_s": time.monotonic() - start,
+             "rider_variability": draws, "engine": engine, "wall_time_s": time.monotonic() - start,
              "outcome": outcome(run_dir, code)}
     with open(os.path.join(run_dir, "entry.json"), "w", encoding="utf-8") as fh:
         json.dump(entry, fh, indent=2)
@@ -134,10 +137,12 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float)
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--single-process", action="store_true")
+    parser.add_argument("--engine", choices=("graph", "batch"), default="graph",
+                        help="graph (default, the reference) or batch (the same cores in one process, bit for bit)")
     args = parser.parse_args(argv)
     try:
         entry = run(args.subject, args.condition, args.repeat, args.out, args.duration, args.storage,
-                    args.single_process)
+                    args.single_process, engine=args.engine)
     except FileExistsError as err:
         print(f"experiment: {err}", file=sys.stderr)
         return 2

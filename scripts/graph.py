@@ -460,9 +460,21 @@ def run_single_process(nodes, params_file, run_dir, stop: Stop) -> Outcome:
         rclpy.try_shutdown()
 
 
+def run_batch(doc: dict) -> Outcome:
+    """The run in this process by the batch engine (lockstep only)."""
+    from dicycle_batch.engine import run
+    try:
+        result = run(doc)
+    except ValueError as err:            # ParameterError, SensorError, ...: refused as the node refuses it
+        return Outcome("bad parameters", f"a node refused its parameters: {err}")
+    return Outcome(result["verdict"] if not result["internal_error"] else "internal error",
+                   result["verdict_line"], result)
+
+
 def run_summary(run_dir: str, outcome: Outcome, nodes, wall: float, stop: Stop, args, argv) -> dict:
     summary = {"verdict": outcome.kind, "verdict_line": outcome.line, "exit_code": outcome.exit_code,
-               "nodes": [n.name for n in nodes], "single_process": args.single_process, "network": args.network,
+               "nodes": [n.name for n in nodes], "engine": args.engine, "single_process": args.single_process,
+               "network": args.network,
                "wall_time_s": wall, "signal": stop.signal,
                "children": {c.spec.name: c.code for c in stop.children},
                "argv": sys.argv[1:] if argv is None else argv, "plant": outcome.plant}
@@ -484,6 +496,9 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, help="simulated time [s]")
     parser.add_argument("--seed", type=int, help="sensor noise seed (frame 2N, rider 2N+1)")
     parser.add_argument("--single-process", action="store_true")
+    parser.add_argument("--engine", choices=("graph", "batch"), default="graph",
+                        help="graph (default, the reference): the nodes over DDS; batch: the same cores in this "
+                             "process, bit for bit the lockstep graph's run (dicycle_batch.engine)")
     parser.add_argument("--run-dir")
     parser.add_argument("--without", action="append", default=[], help="leave this node out")
     parser.add_argument("--with", dest="extra", action="append", default=[],
@@ -512,6 +527,9 @@ def main(argv=None) -> int:
         parser.error(f"--with takes one of {[n.name for n in OPTIONAL]}")
     if args.single_process and "plant" in args.without:
         parser.error("--single-process needs the plant")
+    if args.engine == "batch" and (args.single_process or args.without or args.mode == "realtime"):
+        parser.error("--engine batch runs the whole graph in lockstep in this process: "
+                     "not with --single-process, --without or --mode realtime")
     try:
         env = network_env(args.network, args.peers)
     except ValueError as err:
@@ -563,10 +581,13 @@ def main(argv=None) -> int:
     print(f"[graph] run folder {run_dir}: {', '.join(n.name for n in nodes)}; "
           f"{plant.get('mode', 'lockstep')}, {duration:g} s, " if plant else
           f"[graph] run folder {run_dir}: {', '.join(n.name for n in nodes)} (no plant here), ", end="")
-    print(f"{'one process' if args.single_process else 'one process per node'}, "
+    print(f"{'batch engine' if args.engine == 'batch' else 'one process' if args.single_process else 'one process per node'}, "
           f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, network {args.network}", flush=True)
     start = time.monotonic()
-    if args.single_process:
+    if args.engine == "batch":
+        outcome = run_batch(doc)
+        logs = []
+    elif args.single_process:
         os.environ.clear()
         os.environ.update(env)                 # before rclpy starts its DDS participant
         log_path = os.path.join(run_dir, "graph.log")

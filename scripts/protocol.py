@@ -35,6 +35,8 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float)
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--processes", action="store_true", help="one process per node instead of one per run")
+    parser.add_argument("--engine", choices=("graph", "batch"), default="graph",
+                        help="graph (default, the reference) or batch (the same cores in one process, bit for bit)")
     parser.add_argument("--domain-base", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "10")))
     args = parser.parse_args(argv)
 
@@ -52,7 +54,8 @@ def main(argv=None) -> int:
         domain = free_domains.pop()
         try:
             env = dict(os.environ, ROS_DOMAIN_ID=str(domain))        # graph.py keeps DDS local
-            return experiment.run(*job, args.out, args.duration, args.storage, not args.processes, env)
+            return experiment.run(*job, args.out, args.duration, args.storage, not args.processes, env,
+                                  engine=args.engine)
         finally:
             free_domains.append(domain)
 

@@ -67,6 +67,7 @@ class BalanceController:
         self.energy = EnergyLedger()
         self._ramp_from = None
         self._last_t = None
+        self._power_tried = False
 
     def reconfigure(self, settings: ControllerSettings) -> None:
         """Take new gains, rules or mode at run time (validated by the caller's constructors)."""
@@ -78,6 +79,16 @@ class BalanceController:
         if accepted and not on:
             self.torque = 0.0
         return accepted, reason
+
+    def answer_estimate(self, t: float, theta: float, theta_rate: float, speed: float, phi_dot: float,
+                        rider_present: bool, pedal_torque: float, auto_power_on: bool):
+        """(Command, power-on note or None) for a fresh tilt estimate at t [s]: with
+        auto_power_on the power switch is pressed once, at the first estimate."""
+        note = None
+        if auto_power_on and not self._power_tried:
+            self._power_tried = True
+            note = self.power(True, theta, rider_present)
+        return self.command(t, theta, theta_rate, True, speed, phi_dot, rider_present, pedal_torque), note
 
     def command(self, t: float, theta: float, theta_rate: float, estimate_fresh: bool, speed: float,
                 phi_dot: float, rider_present: bool, pedal_torque: float = 0.0) -> Command:

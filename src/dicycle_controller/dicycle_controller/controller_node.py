@@ -44,6 +44,23 @@ def stamp_ns(stamp) -> int:
     return stamp.sec * NS + stamp.nanosec
 
 
+def torque_message(header, cmd, token: int) -> WheelTorque:
+    out = WheelTorque(torque=cmd.torque, motor_current=cmd.current, controller_state=cmd.state, token=token)
+    out.header = header
+    return out
+
+
+def status_message(stamp, cmd, core: BalanceController, rider_present: bool, estimate_age: float,
+                   speed: float) -> ControllerStatus:
+    """controller_status; estimate_age [s] is wall time (the one field a rerun does not repeat)."""
+    status = ControllerStatus(state=cmd.state, state_name=cmd.state_name, reason=cmd.reason,
+                              mode=core.settings.mode, rider_present=rider_present, estimate_age=estimate_age,
+                              wheel_speed=speed, motor_power=cmd.motor_power, pedal_power=cmd.pedal_power,
+                              regenerated_energy=core.energy.regenerated)
+    status.header.stamp = stamp
+    return status
+
+
 class ControllerNode(Node):
 
     def __init__(self, **kwargs):
@@ -61,7 +78,6 @@ class ControllerNode(Node):
         self.last_theta = math.nan
         self.answered_clock = None
         self.last_state = None
-        self.power_tried = False
         self.plant_seen = False             # a wheel_torque reader was matched once
         self.run_over = False
 
@@ -139,14 +155,13 @@ class ControllerNode(Node):
 
     # ---- control --------------------------------------------------------------------------
     def _control(self, msg: TiltEstimate, speed: float, phi_dot: float):
-        theta, rate = msg.theta, msg.theta_rate
-        self.last_theta = theta
-        if self.cfg.auto_power_on and not self.power_tried:
-            self.power_tried = True
-            accepted, reason = self.core.power(True, theta, self.rider_present)
+        self.last_theta = msg.theta
+        cmd, power = self.core.answer_estimate(stamp_ns(msg.header.stamp) / NS, msg.theta, msg.theta_rate, speed,
+                                               phi_dot, self.rider_present, self.pedal_torque,
+                                               self.cfg.auto_power_on)
+        if power is not None:
+            accepted, reason = power
             (self.get_logger().info if accepted else self.get_logger().warn)(f"auto power-on: {reason}")
-        ns = stamp_ns(msg.header.stamp)
-        cmd = self.core.command(ns / NS, theta, rate, True, speed, phi_dot, self.rider_present, self.pedal_torque)
         self._publish(msg.header, cmd, speed)
 
     def _watchdog(self):
@@ -195,10 +210,7 @@ class ControllerNode(Node):
 
     # ---- outputs --------------------------------------------------------------------------
     def _publish(self, header, cmd, speed):
-        out = WheelTorque(torque=cmd.torque, motor_current=cmd.current, controller_state=cmd.state,
-                          token=self.cfg.command_token)
-        out.header = header
-        self.torque_pub.publish(out)
+        self.torque_pub.publish(torque_message(header, cmd, self.cfg.command_token))
         self._publish_status(header.stamp, cmd, speed)
 
     def _publish_status(self, stamp, cmd, speed):
@@ -207,14 +219,8 @@ class ControllerNode(Node):
             self.last_state = cmd.state
         if not self.status_pub.get_subscription_count():   # off the control loop: only for readers
             return
-        status = ControllerStatus(state=cmd.state, state_name=cmd.state_name, reason=cmd.reason,
-                                  mode=self.core.settings.mode, rider_present=self.rider_present,
-                                  estimate_age=(time.monotonic() - self.last_estimate_wall
-                                                if self.last_estimate_wall is not None else math.inf),
-                                  wheel_speed=speed, motor_power=cmd.motor_power, pedal_power=cmd.pedal_power,
-                                  regenerated_energy=self.core.energy.regenerated)
-        status.header.stamp = stamp
-        self.status_pub.publish(status)
+        age = time.monotonic() - self.last_estimate_wall if self.last_estimate_wall is not None else math.inf
+        self.status_pub.publish(status_message(stamp, cmd, self.core, self.rider_present, age, speed))
 
 
 main = node_main(ControllerNode, "controller")

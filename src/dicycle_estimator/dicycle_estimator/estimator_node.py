@@ -36,6 +36,12 @@ def stamp_ns(stamp) -> int:
     return stamp.sec * NS + stamp.nanosec
 
 
+def imu_vectors(msg: Imu) -> tuple:
+    """(accel xyz [m/s^2], angular rate xyz [rad/s]) of a sensor_msgs/Imu, as the tracker takes them."""
+    a, w = msg.linear_acceleration, msg.angular_velocity
+    return (a.x, a.y, a.z), (w.x, w.y, w.z)
+
+
 def orientation_message(raw: Imu, est, body_sensor: tuple) -> Imu:
     """imu/data: the raw message plus the sensor frame's orientation (pitch only) and its
     variance; body_sensor is the mount quaternion (x, y, z, w) of AxisMap.quaternion()."""
@@ -110,9 +116,7 @@ class EstimatorNode(Node):
                                    throttle_duration_sec=1.0)
             return
         if not self.pairing.present:
-            previous = self.tracker.filter
-            self.tracker.filter = self.cfg.make_filter(aided=True)
-            self.tracker.filter.adopt(previous)
+            self.tracker.replace_filter(self.cfg.make_filter(aided=True))
             self.get_logger().info("wheel encoder received: Kalman filter now aided by the axle speed"
                                    + (" (tilt and bias carried over)" if self.pairing.present is False else ""))
         self._process_all(self.pairing.add_side(stamp_ns(msg.header.stamp), msg.velocity[0] * self.cfg.wheel_radius,
@@ -138,10 +142,9 @@ class EstimatorNode(Node):
 
     # ---- filtering and outputs ------------------------------------------------------------
     def _process(self, msg: Imu, speed):
-        a, w = msg.linear_acceleration, msg.angular_velocity
         counters = self.tracker.counters
         dropped = counters.dropped
-        est = self.tracker.process(stamp_ns(msg.header.stamp), (a.x, a.y, a.z), (w.x, w.y, w.z), speed)
+        est = self.tracker.process(stamp_ns(msg.header.stamp), *imu_vectors(msg), speed)
         if counters.dropped != dropped:
             self.get_logger().warn(f"dropped an Imu sample: {self.tracker.last_drop_reason} "
                                    f"({counters.dropped} dropped so far)", throttle_duration_sec=1.0)

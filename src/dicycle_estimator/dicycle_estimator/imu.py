@@ -18,6 +18,8 @@ from .sensors import (DEG, Adc, Adxl335, Lisy300al, SensorError, WheelEncoder, p
                       quantisation_variance)
 from dicycle_plant.params import GRAVITY
 
+from .mount import Mount, body_kinematics
+
 
 class LowPassChannel:
     """Exact discretisation of  T y' = u + n - y  for sampled, linearly interpolated u."""
@@ -151,3 +153,21 @@ class SimulatedEncoder:
         speed = 0.0 if self._last is None else (count - self._last) * self.encoder.step / self.period
         self._last = count
         return count * self.encoder.step, speed
+
+
+class SensorHead:
+    """One IMU at its mount plus the wheel encoder: what the imu node samples from each plant
+    state (the node and the batch engine share it)."""
+
+    def __init__(self, imu: ImuConfig, mount: Mount, encoder: WheelEncoder):
+        self.mount = mount
+        self.imu = SimulatedImu(imu)
+        self.encoder = SimulatedEncoder(encoder, imu.period)
+
+    def sample(self, state):
+        """(accel xyz [m/s^2], pitch rate [rad/s], wheel angle [rad], wheel speed [rad/s]) of a
+        state with the PlantState fields as attributes; SensorError when it cannot be sampled."""
+        _, rate, force = body_kinematics(state, self.mount)
+        accel, gyro = self.imu.sample(force, rate)
+        angle, speed = self.encoder.sample(state.phi)
+        return accel, gyro, angle, speed

@@ -24,8 +24,7 @@ from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 
 from .config import IMU_PARAMETERS, SENSOR_PARAMETERS, ImuNodeConfig
 from .defaults import node_defaults
-from .imu import SimulatedEncoder, SimulatedImu
-from .mount import body_kinematics
+from .imu import SensorHead
 from .sensors import SensorError
 
 UNMEASURED_RATE_VARIANCE = 1e6   # x and z of a single-axis gyro: reported 0 with this variance [(rad/s)^2]
@@ -46,6 +45,13 @@ def raw_imu_message(stamp, frame_id: str, accel, rate: float, accel_var, rate_va
     return msg
 
 
+def encoder_message(stamp, angle: float, speed: float) -> JointState:
+    msg = JointState(name=["wheel"], position=[angle], velocity=[speed])
+    msg.header.stamp = stamp
+    msg.header.frame_id = "wheel"
+    return msg
+
+
 class ImuNode(Node):
 
     def __init__(self, **kwargs):
@@ -53,8 +59,7 @@ class ImuNode(Node):
         table = {**SENSOR_PARAMETERS, **IMU_PARAMETERS}
         values = declare_from_table(self, table, node_defaults("sensors.yaml", "imu.yaml"))
         self.cfg = ImuNodeConfig.from_values(values)
-        self.imu = SimulatedImu(self.cfg.imu)
-        self.encoder = SimulatedEncoder(self.cfg.encoder, self.cfg.imu.period)
+        self.head = SensorHead(self.cfg.imu, self.cfg.mount, self.cfg.encoder)
         self.accel_var = self.cfg.imu.accel_variance()
         self.rate_var = self.cfg.imu.gyro_variance()
         refuse_live_changes(self, "imu parameters {names} are fixed; restart the node")
@@ -72,26 +77,19 @@ class ImuNode(Node):
             f"imu on the {self.cfg.mount.body} at {self.cfg.mount.distance:g} m, seed {self.cfg.imu.seed}, "
             f"{self.cfg.imu.rate:g} Hz, frame_id {self.cfg.frame_id}")
 
-
     def _on_state(self, state: PlantState):
         stamp = (state.header.stamp.sec, state.header.stamp.nanosec)
         if stamp == self._last_stamp:
             self._publish(*self._last_msgs)
             return
         try:
-            _, rate, force = body_kinematics(state, self.cfg.mount)
-            accel, gyro = self.imu.sample(force, rate)
-            angle, speed = self.encoder.sample(state.phi)
+            accel, gyro, angle, speed = self.head.sample(state)
         except SensorError as err:
             self.get_logger().warn(f"state at {stamp} not sampled: {err}", throttle_duration_sec=1.0)
             return
         imu_msg = raw_imu_message(state.header.stamp, self.cfg.frame_id, accel, gyro,
                                   self.accel_var, self.rate_var)
-        enc_msg = None
-        if self.enc_pub is not None:
-            enc_msg = JointState(name=["wheel"], position=[angle], velocity=[speed])
-            enc_msg.header.stamp = state.header.stamp
-            enc_msg.header.frame_id = "wheel"
+        enc_msg = encoder_message(state.header.stamp, angle, speed) if self.enc_pub is not None else None
         self._last_stamp, self._last_msgs = stamp, (imu_msg, enc_msg)
         self._publish(imu_msg, enc_msg)
 

@@ -97,6 +97,12 @@ class TiltTracker:
         self.last_drop_reason = ""
         self.last_estimate = None
 
+    def replace_filter(self, filt) -> None:
+        """Go on with another filter (e.g. the aided Kalman once the wheel encoder is heard
+        from), carrying tilt and bias over."""
+        filt.adopt(self.filter)
+        self.filter = filt
+
     def _drop(self, reason: str):
         self.counters.dropped += 1
         self.last_drop_reason = reason

@@ -17,6 +17,7 @@ from .simulation import Simulator, initial_state
 from .verdict import CommandCounts
 
 NS = 1_000_000_000
+MOTOR_OFF = ("non_finite", "out_of_range")   # the run's own commander sent a bad value: motor off
 
 
 @dataclass
@@ -84,6 +85,16 @@ class PlantLoop:
         else:
             self.counters.wheel.reject(reason)
         return reason
+
+    def lockstep_torque(self, reason, stamp_ns: int, torque: float):
+        """Lockstep: the wheel torque [N·m] period k integrates after judge_wheel said `reason`:
+        the command itself, 0 (motor off) for the commander's own non-finite or out-of-range
+        value of this period, or None when the command is not for this period."""
+        if reason is None:
+            return torque
+        if reason in MOTOR_OFF and stamp_ns == self.stamp_ns:
+            return 0.0
+        return None
 
     def offer_rider(self, stamp_ns: int, torque: float, pedal: float, source: str):
         """Store a rider input from a declared source (``rider_sources`` patterns); None when

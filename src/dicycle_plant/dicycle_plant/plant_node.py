@@ -30,7 +30,7 @@ from .params import ParameterError
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from .simulation import SimulationError
 from dicycle_common.summary import StateCsvWriter
-from .verdict import ACTIVE_STATES, SAFE_STATES, Deadlines, Verdict, fall_reason, state_name, terrain_note
+from .verdict import Deadlines, RunRecord
 
 
 # Latencies count from t = 1 s: before it the estimator and the controller wait for their first
@@ -44,6 +44,16 @@ def to_time(stamp_ns: int) -> Time:
 
 def from_time(stamp) -> int:
     return stamp.sec * NS + stamp.nanosec
+
+
+def state_message(stamp_ns: int, frame_id: str, outputs: dict) -> PlantState:
+    """PlantState of the simulator's outputs (Simulator.outputs, named as the fields) at stamp_ns."""
+    msg = PlantState()
+    msg.header.stamp = to_time(stamp_ns)
+    msg.header.frame_id = frame_id
+    for name, value in outputs.items():
+        setattr(msg, name, value)
+    return msg
 
 
 class PlantNode(Node):
@@ -69,11 +79,8 @@ class PlantNode(Node):
         self._state_since = time.monotonic()   # wall time of the current state's first publish
         self._wall_start = time.monotonic()
         self.failed = None                     # internal error (the simulator refused a state)
-        self.verdict = None                    # how the run ended (verdict.Verdict)
-        self.last_controller_state = None      # controller_state of the last accepted command
-        self.was_active = False                # a command came from BALANCING or PUSHBACK
         x0 = self.loop.sim.outputs()["contact_x"]
-        self.x_range = (x0, x0)                # wheel-ground contact abscissa seen [m]
+        self.record = RunRecord(x_range=(x0, x0))   # verdict, last controller state, contact range
         self._published_wall = OrderedDict()    # stamp_ns -> wall time of its first publish
         self.latencies = deque(maxlen=100_000)  # state publish -> wheel torque of that stamp [s], t >= 1 s
         self.deadlines = Deadlines()            # realtime: periods on their own torque, late, missed
@@ -95,15 +102,20 @@ class PlantNode(Node):
             f"{self.cfg.mode}, physics {self.cfg.physics_rate:g} Hz, control {self.cfg.control_rate:g} Hz")
 
     @property
+    def verdict(self):
+        return self.record.verdict
+
+    @property
     def done(self) -> bool:
         return self.verdict is not None or self.failed is not None
 
     def _end(self, kind: str, detail: str = "") -> None:
         """The run is over: record the verdict once."""
-        if self.verdict is not None:
-            return
-        self.verdict = Verdict(kind, self.loop.stamp_ns / NS, detail)
-        if kind != "balanced":
+        if self.record.end(kind, self.loop.stamp_ns / NS, detail):
+            self._log_verdict()
+
+    def _log_verdict(self) -> None:
+        if self.verdict.kind != "balanced":
             self.get_logger().error(f"verdict: {self.verdict.line}")
 
     def stop_taking_commands(self) -> None:
@@ -126,11 +138,10 @@ class PlantNode(Node):
                 f"{self.loop.counters.wheel.rejected}", throttle_duration_sec=1.0)
             self._publish_diagnostics()
             # the commander's own bad value for this period means motor off (lockstep stays deterministic)
-            if not (self.lockstep and reason in ("non_finite", "out_of_range") and stamp == self.loop.stamp_ns):
+            if not self.lockstep or self.loop.lockstep_torque(reason, stamp, msg.torque) is None:
                 return
         else:
-            self.last_controller_state = msg.controller_state
-            self.was_active = self.was_active or msg.controller_state in ACTIVE_STATES
+            self.record.command_accepted(msg.controller_state)
         sent = self._published_wall.pop(stamp, None)
         if sent is not None and stamp >= LATENCY_FROM_NS:
             self.latencies.append(now - sent)
@@ -144,7 +155,7 @@ class PlantNode(Node):
             elif stamp < self.loop.stamp_ns:
                 self.deadlines.arrived_late(stamp, now)
             return
-        self._pending_wheel = msg.torque if reason is None else 0.0
+        self._pending_wheel = self.loop.lockstep_torque(reason, stamp, msg.torque)
         self._try_advance()
 
     def _on_rider_torque(self, msg: RiderTorque):
@@ -179,17 +190,9 @@ class PlantNode(Node):
             self.get_logger().error(f"simulation stopped: {err}")
             return
         outputs = self._publish_state()
-        self.x_range = (min(self.x_range[0], outputs["contact_x"]), max(self.x_range[1], outputs["contact_x"]))
-        fall = fall_reason(outputs, self.loop.params, self.cfg.fall_angle)
-        if fall:
-            self._end("fell", fall)
-        elif self.loop.done:
-            if self.last_controller_state in SAFE_STATES or (
-                    self.was_active and self.last_controller_state not in ACTIVE_STATES):
-                self._end("safe-stopped", f"the controller balanced, then its last command came from state "
-                                          f"{state_name(self.last_controller_state)}")
-            else:
-                self._end("balanced", f"{self.cfg.duration:g} s simulated, no fall")
+        if self.record.judge_period(outputs, self.loop.params, self.cfg.fall_angle, self.loop.stamp_ns / NS,
+                                    self.loop.done, self.cfg.duration):
+            self._log_verdict()
 
     def _start_realtime(self):
         self.loop_ready = True
@@ -250,13 +253,9 @@ class PlantNode(Node):
     # ---- outputs --------------------------------------------------------------------------
     def _publish_state(self) -> dict:
         """Publish the current state (and /clock); return its outputs."""
-        stamp = to_time(self.loop.stamp_ns)
-        msg = PlantState()
-        msg.header.stamp = stamp
-        msg.header.frame_id = self.cfg.frame_id
         outputs = self.loop.sim.outputs()
-        for name, value in outputs.items():
-            setattr(msg, name, value)
+        msg = state_message(self.loop.stamp_ns, self.cfg.frame_id, outputs)
+        stamp = msg.header.stamp
         self._last_publish_wall = time.monotonic()
         if self.loop.stamp_ns not in self._published_wall:
             self._published_wall[self.loop.stamp_ns] = self._last_publish_wall
@@ -314,26 +313,8 @@ class PlantNode(Node):
 
     def result(self) -> dict:
         """Everything summary.json reports about the plant's run (SI units, times in ms where named)."""
-        c = self.loop.counters
-        verdict = self.verdict or Verdict("stalled", self.loop.stamp_ns / NS, self.failed or "not finished")
-        out = {"verdict": verdict.kind, "verdict_line": verdict.line, "exit_code": 1 if self.failed else verdict.exit_code,
-               "t_end_s": self.loop.stamp_ns / NS, "periods": self.loop.k, "mode": self.cfg.mode,
-               "wheel_commands": {"accepted": c.wheel.accepted, "rejected": dict(c.wheel.rejected)},
-               "rider_commands": {"accepted": c.rider.accepted, "rejected": dict(c.rider.rejected)},
-               "wheel_torque_timeouts": c.wheel_timeouts, "rider_torque_timeouts": c.rider_timeouts,
-               "last_controller_state": self.last_controller_state, "internal_error": self.failed,
-               "contact_x_range_m": list(self.x_range)}
-        note = terrain_note(self.cfg.terrain, self.cfg.bump_start, self.cfg.bump_length, self.x_range)
-        out["notes"] = [note] if note else []
-        if self.lockstep:
-            lat = sorted(x * 1e3 for x in self.latencies)
-            out["deadlines"] = {"periods": self.loop.k, "on_time": self.loop.k, "late": 0, "missed": 0,
-                                "latency": {"median_ms": float(np.median(lat)) if lat else None,
-                                            "p99_ms": float(np.percentile(lat, 99)) if lat else None,
-                                            "max_ms": lat[-1] if lat else None}, "lateness": None}
-        else:
-            out["deadlines"] = self.deadlines.summary()
-        return out
+        return self.record.result(self.loop, self.cfg, self.failed, [x * 1e3 for x in self.latencies],
+                                  None if self.lockstep else self.deadlines.summary())
 
     def write_result(self) -> None:
         if self.cfg.result_json:

@@ -15,6 +15,7 @@ wheel_path); this module holds the terrain objects. A terrain of your own needs 
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -96,6 +97,7 @@ class SpeedBump:
         """equations.py's terrain array."""
         return np.array([1.0, self.height, self.length, self.start, float(self.exponent)])
 
+    @functools.lru_cache(maxsize=64)
     def max_concave_curvature(self) -> float:
         """Largest d2h/du2 of the profile [1/m] (sampled finely)."""
         return max(self.ground(self.start + self.length * k / 4000.0).h2 for k in range(1, 4000))

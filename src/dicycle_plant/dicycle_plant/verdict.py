@@ -145,3 +145,71 @@ def terrain_note(terrain: str, bump_start: float, bump_length: float, x_range) -
     return (f"terrain 'bump' never reached: the wheel stayed in [{lo:.2f}, {hi:.2f}] m, the bump spans "
             f"[{bump_start:.2f}, {bump_start + bump_length:.2f}] m; this run was on flat ground "
             "(ride there: a rider_schedule, an initial_speed or a closer bump_start)")
+
+
+@dataclass
+class RunRecord:
+    """What the plant keeps to judge its run, free of ROS (the plant node and the batch engine
+    share it): the verdict once known, the controller state behind the last accepted command,
+    whether the controller was ever active, and the wheel contact's range."""
+
+    x_range: tuple                          # (min, max) contact abscissa seen [m]
+    verdict: Verdict | None = None
+    last_controller_state: int | None = None
+    was_active: bool = False
+
+    def command_accepted(self, controller_state: int) -> None:
+        self.last_controller_state = controller_state
+        self.was_active = self.was_active or controller_state in ACTIVE_STATES
+
+    def end(self, kind: str, t: float, detail: str = "") -> bool:
+        """Record the verdict once; True when this call recorded it."""
+        if self.verdict is not None:
+            return False
+        self.verdict = Verdict(kind, t, detail)
+        return True
+
+    def judge_period(self, outputs: dict, params, fall_angle: float, t: float, done: bool,
+                     duration: float) -> bool:
+        """After a period: a fall ends the run, and so does the end of its duration (balanced,
+        or safe-stopped when the controller's last command came from a safe state, or from OFF
+        or STANDBY after it had been balancing). True when the run ended here."""
+        x = outputs["contact_x"]
+        self.x_range = (min(self.x_range[0], x), max(self.x_range[1], x))
+        fall = fall_reason(outputs, params, fall_angle)
+        if fall:
+            return self.end("fell", t, fall)
+        if not done:
+            return False
+        if self.last_controller_state in SAFE_STATES or (
+                self.was_active and self.last_controller_state not in ACTIVE_STATES):
+            return self.end("safe-stopped", t, f"the controller balanced, then its last command came from "
+                                               f"state {state_name(self.last_controller_state)}")
+        return self.end("balanced", t, f"{duration:g} s simulated, no fall")
+
+    def result(self, loop, cfg, failed, latencies_ms, deadlines: dict | None) -> dict:
+        """The run's result (plant.json): verdict, counts, contact range, notes, deadlines.
+        latencies_ms: lockstep state -> torque latencies [ms] (None where not measured);
+        deadlines: realtime's Deadlines.summary(), None in lockstep."""
+        c = loop.counters
+        t_end = loop.stamp_ns / 1e9
+        verdict = self.verdict or Verdict("stalled", t_end, failed or "not finished")
+        out = {"verdict": verdict.kind, "verdict_line": verdict.line,
+               "exit_code": 1 if failed else verdict.exit_code,
+               "t_end_s": t_end, "periods": loop.k, "mode": cfg.mode,
+               "wheel_commands": {"accepted": c.wheel.accepted, "rejected": dict(c.wheel.rejected)},
+               "rider_commands": {"accepted": c.rider.accepted, "rejected": dict(c.rider.rejected)},
+               "wheel_torque_timeouts": c.wheel_timeouts, "rider_torque_timeouts": c.rider_timeouts,
+               "last_controller_state": self.last_controller_state, "internal_error": failed,
+               "contact_x_range_m": list(self.x_range)}
+        note = terrain_note(cfg.terrain, cfg.bump_start, cfg.bump_length, self.x_range)
+        out["notes"] = [note] if note else []
+        if deadlines is None:
+            lat = sorted(latencies_ms or ())
+            out["deadlines"] = {"periods": loop.k, "on_time": loop.k, "late": 0, "missed": 0,
+                                "latency": {"median_ms": float(np.median(lat)) if lat else None,
+                                            "p99_ms": float(np.percentile(lat, 99)) if lat else None,
+                                            "max_ms": lat[-1] if lat else None}, "lateness": None}
+        else:
+            out["deadlines"] = deadlines
+        return out

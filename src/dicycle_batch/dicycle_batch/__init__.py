@@ -1,0 +1,1 @@
+"""The lockstep node graph in one process (docs/architecture.md, batch engine)."""

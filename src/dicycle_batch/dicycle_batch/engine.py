@@ -1,0 +1,336 @@
+"""The batch engine: one lockstep run of the node graph, in one process, bit for bit.
+
+It calls the cores the nodes use (PlantLoop and RunRecord, SensorHead, TiltTracker,
+BalanceController, Profile) in the order the lockstep graph's messages impose. Period k:
+
+    plant state t_k -> frame IMU (imu/data_raw, wheel_encoder) and rider IMU -> estimator (tilt)
+    -> controller (wheel_torque) [+ rider_profile (rider_torque) for t_k] -> plant integrates k
+
+Parameters come from the same effective-parameters document that scripts/graph.py writes as the
+run's params.yaml. Each node's values are resolved as its declare_from_table resolves them
+(dicycle_common.defaults.table_values) and built into the same frozen configs. Values cross
+"messages" with the conversions the message fields make (float64 fields, float() where the node
+calls it). With a recorder section the engine writes the recorder's bag: the same topics, types,
+header stamps and fields. Two topics differ, because their content is wall time:
+/diagnostics is not written, and controller_status.estimate_age is 0.0.
+
+The engine keeps the graph's order in one place where the graph has a race, and documents it.
+The controller takes the rider's pedal torque of the same stamp; in the graph it takes the
+latest one to arrive, which only moves the pedal-power bookkeeping. The wall-time watchdogs
+(estimate_timeout, stall and start timeouts) cannot fire in-process. A missing answer instead
+ends the run at once, "stalled", as the plant's stall check would after stall_timeout.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from types import SimpleNamespace
+
+from dicycle_common.defaults import package_defaults, table_values
+from dicycle_common.errors import ParameterError
+from dicycle_plant.config import PARAMETERS as PLANT_PARAMETERS
+from dicycle_plant.config import PlantConfig
+from dicycle_plant.loop import NS, PlantLoop
+from dicycle_plant.simulation import SimulationError
+from dicycle_plant.verdict import RunRecord
+
+from dicycle_controller.controller import BalanceController
+from dicycle_controller.controller_config import PARAMETERS as CONTROLLER_PARAMETERS
+from dicycle_controller.controller_config import ControllerNodeConfig
+from dicycle_controller.profiles import Profile, ProfileError, read_csv_table
+from dicycle_estimator.config import (ESTIMATOR_PARAMETERS, IMU_PARAMETERS, SENSOR_PARAMETERS,
+                                      EstimatorConfig, ImuNodeConfig)
+from dicycle_estimator.defaults import node_defaults
+from dicycle_estimator.imu import SensorHead
+from dicycle_estimator.sensors import SensorError
+from dicycle_estimator.tracker import TiltTracker
+
+REQUIRED = ("plant", "frame_imu", "estimator", "controller")
+SUPPORTED = REQUIRED + ("rider_imu", "rider_profile", "recorder")
+
+
+def node_values(doc: dict, node: str) -> dict:
+    """The parameter values `node` of the run declares (package defaults, then the document)."""
+    given = (doc.get(node) or {}).get("ros__parameters", {})
+    if node == "plant":
+        return table_values(PLANT_PARAMETERS, package_defaults("dicycle_plant", "plant.yaml"), given)
+    if node in ("frame_imu", "rider_imu"):
+        return table_values({**SENSOR_PARAMETERS, **IMU_PARAMETERS}, node_defaults("sensors.yaml", "imu.yaml"),
+                            given)
+    if node == "estimator":
+        return table_values({**SENSOR_PARAMETERS, **ESTIMATOR_PARAMETERS},
+                            node_defaults("sensors.yaml", "estimator.yaml"), given)
+    if node == "controller":
+        return table_values(CONTROLLER_PARAMETERS, package_defaults("dicycle_controller", "controller.yaml"), given)
+    if node == "rider_profile":
+        from dicycle_controller.rider_profile_node import PARAMETERS as PROFILE_PARAMETERS
+        return table_values(PROFILE_PARAMETERS, package_defaults("dicycle_controller", "rider_profile.yaml"), given)
+    if node == "recorder":
+        from dicycle_analysis.recorder_node import PARAMETERS as RECORDER_PARAMETERS
+        return table_values(RECORDER_PARAMETERS, package_defaults("dicycle_analysis", "recorder.yaml"), given)
+    raise ParameterError(f"the batch engine runs the nodes {SUPPORTED}, not {node!r}")
+
+
+def _in_node(node: str, build):
+    """build() with a refused parameter named by its node, as the node's start-up refuses it."""
+    try:
+        return build()
+    except ValueError as err:
+        raise ParameterError(f"{node}: {err}") from err
+
+
+class Sensor:
+    """One imu node: a SensorHead and the last sample (the node answers a re-sent state with it)."""
+
+    def __init__(self, values: dict):
+        self.cfg = ImuNodeConfig.from_values(values)
+        self.head = SensorHead(self.cfg.imu, self.cfg.mount, self.cfg.encoder)
+        self.accel_var = self.cfg.imu.accel_variance()
+        self.rate_var = self.cfg.imu.gyro_variance()
+
+    def sample(self, state):
+        """(accel tuple [m/s^2], gyro xyz [rad/s], wheel angle [rad], wheel speed [rad/s]) as
+        the imu/data_raw and wheel_encoder fields carry them, or None (SensorError: the node
+        warns and publishes nothing)."""
+        try:
+            accel, gyro, angle, speed = self.head.sample(state)
+        except SensorError:
+            return None
+        return tuple(float(a) for a in accel), (0.0, float(gyro), 0.0), angle, speed
+
+
+class Estimator:
+    """The estimator node's processing of one paired sample."""
+
+    def __init__(self, values: dict):
+        self.cfg = EstimatorConfig.from_values(values)
+        self.tracker = TiltTracker(self.cfg.make_filter(aided=False), self.cfg.axes, self.cfg.max_gap)
+        self.wants_encoder = self.cfg.odometry is not None and self.cfg.filter == "kalman"
+        self.aided = False
+        self.body_sensor = self.cfg.axes.quaternion()
+
+    def process(self, stamp_ns: int, accel, gyro, encoder_speed):
+        """The estimate of one IMU sample with its encoder sample's speed [rad/s] (None: no
+        encoder in the run), or None when the tracker dropped it."""
+        speed = None
+        if self.wants_encoder and encoder_speed is not None:
+            if not self.aided:
+                self.aided = True
+                self.tracker.replace_filter(self.cfg.make_filter(aided=True))
+            speed = encoder_speed * self.cfg.wheel_radius
+        return self.tracker.process(stamp_ns, accel, gyro, speed)
+
+
+class Controller:
+    """The controller node's answer to one estimate paired with its encoder sample."""
+
+    def __init__(self, values: dict):
+        self.cfg = ControllerNodeConfig.from_values(values)
+        self.core = BalanceController(self.cfg.settings)
+        self.rider_present = self.cfg.mat_default
+
+    def answer(self, stamp_ns: int, est, encoder_speed, pedal_torque: float):
+        """(Command, speed [m/s]) for the estimate; encoder_speed None: (0, 0) as the node's
+        latest speed before any encoder sample."""
+        if encoder_speed is None:
+            speed, phi_dot = 0.0, 0.0
+        else:
+            phi_dot = encoder_speed
+            speed = phi_dot * self.cfg.wheel_radius
+        cmd, _ = self.core.answer_estimate(stamp_ns / NS, float(est.theta), float(est.theta_rate), speed, phi_dot,
+                                           self.rider_present, pedal_torque, self.cfg.auto_power_on)
+        return cmd, speed
+
+
+class RiderProfile:
+    def __init__(self, values: dict):
+        try:
+            table = read_csv_table(values["csv_file"]) if values["profile"] == "csv" else ()
+            self.profile = Profile(values["profile"], values["amplitude"], values["frequency"], values["f0"],
+                                   values["f1"], values["sweep_time"], values["start"], table)
+        except ProfileError as err:
+            raise ParameterError(str(err)) from err
+        self.source = f"csv:{values['csv_file']}" if values["profile"] == "csv" else f"profile:{values['profile']}"
+
+    def at(self, stamp_ns: int):
+        """(tau_human, tau_pedal) [N·m] at the /clock tick stamp_ns, as the node computes t."""
+        return self.profile.at(stamp_ns // NS + (stamp_ns % NS) * 1e-9)
+
+
+class Graph:
+    """The run's nodes as cores, built from the effective-parameters document."""
+
+    def __init__(self, doc: dict):
+        names = [n for n in doc if n != "analysis"]
+        missing = [n for n in REQUIRED if n not in names]
+        extra = [n for n in names if n not in SUPPORTED]
+        if missing or extra:
+            raise ParameterError(f"the batch engine runs {REQUIRED} (+ {SUPPORTED[len(REQUIRED):]}); "
+                                 f"missing {missing}, not supported {extra}")
+        self.plant_cfg = _in_node("plant", lambda: PlantConfig.from_values(node_values(doc, "plant")))
+        if self.plant_cfg.mode != "lockstep":
+            raise ParameterError("plant.mode: the batch engine runs lockstep only (realtime is wall time)")
+        if self.plant_cfg.duration <= 0.0:
+            raise ParameterError("plant.duration must be > 0 s for a batch run")
+        self.loop = _in_node("plant", lambda: PlantLoop(self.plant_cfg))
+        self.frame = _in_node("frame_imu", lambda: Sensor(node_values(doc, "frame_imu")))
+        self.rider = _in_node("rider_imu", lambda: Sensor(node_values(doc, "rider_imu"))) if "rider_imu" in doc else None
+        self.estimator = _in_node("estimator", lambda: Estimator(node_values(doc, "estimator")))
+        self.controller = _in_node("controller", lambda: Controller(node_values(doc, "controller")))
+        self.profile = (_in_node("rider_profile", lambda: RiderProfile(node_values(doc, "rider_profile")))
+                        if "rider_profile" in doc else None)
+        self.recorder = node_values(doc, "recorder") if "recorder" in doc else None
+
+
+def run(doc: dict, bag_writer=None) -> dict:
+    """Run the document's graph to its verdict; the plant's result (plant.json's content, also
+    written to plant.result_json when set), with the engine's own wall time added."""
+    start = time.perf_counter()
+    g = Graph(doc)
+    out = BagOut(g, doc, bag_writer) if (g.recorder is not None or bag_writer is not None
+                                         or g.plant_cfg.record_csv) else None
+    loop, cfg = g.loop, g.plant_cfg
+    outputs = loop.sim.outputs()
+    record = RunRecord(x_range=(outputs["contact_x"], outputs["contact_x"]))
+    failed = None
+    try:
+        while True:
+            stamp = loop.stamp_ns
+            state = SimpleNamespace(**outputs)
+            if out:
+                out.state(stamp, outputs)
+            frame = g.frame.sample(state)
+            if g.rider is not None:
+                rider = g.rider.sample(state)
+                if out and rider is not None:
+                    out.imu(stamp, "/rider/imu/data_raw", g.rider, rider)
+            answer = None
+            if frame is not None:
+                accel, gyro, _angle, enc_speed = frame
+                encoder = enc_speed if g.frame.cfg.publish_encoder else None
+                if out:
+                    raw = out.imu(stamp, "/imu/data_raw", g.frame, frame)
+                est = g.estimator.process(stamp, accel, gyro, encoder)
+                if est is not None:
+                    pedal = g.profile.at(stamp)[1] if g.profile is not None else 0.0
+                    cmd, speed = g.controller.answer(stamp, est, encoder, pedal)
+                    answer = cmd
+                    if out:
+                        out.estimate(stamp, raw, est, g.estimator)
+                        out.command(stamp, cmd, g.controller, speed)
+            if g.profile is not None:
+                torque, pedal = g.profile.at(stamp)
+                if out:
+                    out.rider_torque(stamp, torque, pedal, g.profile)
+            if record.verdict is not None:
+                break                        # the final state was answered; the plant takes no more
+            if g.profile is not None:
+                loop.offer_rider(stamp if cfg.wait_for_rider else loop.stamp_ns, torque, pedal, g.profile.source)
+            wheel = None
+            if answer is not None:
+                reason = loop.judge_wheel(g.controller.cfg.command_token, stamp, answer.torque, lockstep=True)
+                wheel = loop.lockstep_torque(reason, stamp, answer.torque)
+                if reason is None:
+                    record.command_accepted(answer.state)
+            if wheel is None or (cfg.wait_for_rider and loop.rider_stamp_ns != stamp):
+                record.end("stalled", stamp / NS, f"no accepted wheel torque for t = {stamp / NS:.3f} s "
+                                                  "(batch engine: nothing answered this state); motor off")
+                break
+            loop.step(wheel)
+            outputs = loop.sim.outputs()
+            record.judge_period(outputs, loop.params, cfg.fall_angle, loop.stamp_ns / NS, loop.done, cfg.duration)
+    except SimulationError as err:
+        failed = str(err)
+    finally:
+        if out:
+            out.close()
+    result = record.result(loop, cfg, failed, None, None)
+    result["engine"] = {"name": "batch", "wall_time_s": time.perf_counter() - start}
+    if cfg.result_json:
+        with open(cfg.result_json, "w", encoding="utf-8") as fh:
+            json.dump(result, fh, indent=2)
+    return result
+
+
+class BagOut:
+    """The run's messages as the graph publishes them, into the recorder's bag and the
+    plant's state CSV (built only when one of them is asked for), with the nodes' own message
+    builders."""
+
+    def __init__(self, g: Graph, doc: dict, bag_writer=None):
+        from dicycle_analysis.bags import DICYCLE_TOPICS, BagWriter
+        from dicycle_common.summary import StateCsvWriter
+        from dicycle_controller.controller_node import status_message, torque_message
+        from dicycle_estimator.estimator_node import orientation_message, tilt_message
+        from dicycle_estimator.imu_node import encoder_message, raw_imu_message
+        from dicycle_msgs.msg import RiderTorque
+        from dicycle_plant.plant_node import state_message, to_time
+        from rclpy.serialization import serialize_message
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import Header
+        self.build = SimpleNamespace(
+            status=status_message, torque=torque_message, orientation=orientation_message, tilt=tilt_message,
+            encoder=encoder_message, raw_imu=raw_imu_message, rider=RiderTorque, state=state_message,
+            time=to_time, clock=Clock, header=Header)
+        self.serialize = serialize_message
+        self.csv = StateCsvWriter(g.plant_cfg.record_csv) if g.plant_cfg.record_csv else None
+        self.bag, self.topics = bag_writer, set()
+        if self.bag is None and g.recorder is not None:
+            rec = g.recorder
+            if not rec["bag_path"]:
+                raise ParameterError("recorder: bag_path must name the new bag's folder")
+            metadata = json.loads(rec["metadata_json"]) if rec["metadata_json"] else {}
+            self.bag = BagWriter(rec["bag_path"], rec["storage"], metadata)
+        if self.bag is not None:
+            wanted = ([t.strip() for t in g.recorder["topics"].split(",") if t.strip()] if g.recorder else [])
+            self.topics = set(wanted or DICYCLE_TOPICS)
+            for topic in (wanted or DICYCLE_TOPICS):
+                self.bag.add_topic(topic, DICYCLE_TOPICS[topic])
+        self.plant_cfg = g.plant_cfg
+        self.token = g.controller.cfg.command_token
+        self.frame_id = g.frame.cfg.frame_id
+        self._stamp = None
+
+    def _write(self, topic, msg):
+        if topic in self.topics:
+            self.bag.write(topic, self.serialize(msg))
+
+    def state(self, stamp_ns, outputs):
+        b = self.build
+        msg = b.state(stamp_ns, self.plant_cfg.frame_id, outputs)
+        self._stamp = msg.header.stamp
+        self._write("/state", msg)
+        self._write("/clock", b.clock(clock=self._stamp))
+        if self.csv:
+            self.csv.write(msg)
+
+    def imu(self, stamp_ns, topic, sensor: Sensor, sample):
+        b = self.build
+        accel, gyro, angle, speed = sample
+        msg = b.raw_imu(self._stamp, sensor.cfg.frame_id, accel, gyro[1], sensor.accel_var, sensor.rate_var)
+        if topic == "/imu/data_raw" and sensor.cfg.publish_encoder:
+            self._write("/wheel_encoder", b.encoder(self._stamp, angle, speed))
+        self._write(topic, msg)
+        return msg
+
+    def estimate(self, stamp_ns, raw, est, estimator: Estimator):
+        self._write("/tilt", self.build.tilt(raw, est, estimator.tracker))
+        self._write("/imu/data", self.build.orientation(raw, est, estimator.body_sensor))
+
+    def command(self, stamp_ns, cmd, controller: Controller, speed):
+        header = self.build.header(stamp=self._stamp, frame_id=self.frame_id)   # the estimate's (its IMU's)
+        self._write("/wheel_torque", self.build.torque(header, cmd, self.token))
+        self._write("/controller_status", self.build.status(header.stamp, cmd, controller.core,
+                                                            controller.rider_present, 0.0, speed))
+
+    def rider_torque(self, stamp_ns, torque, pedal, profile: RiderProfile):
+        msg = self.build.rider(torque=torque, pedal_torque=pedal, source=profile.source, label=profile.profile.kind)
+        msg.header.stamp = self._stamp
+        self._write("/rider_torque", msg)
+
+    def close(self):
+        if self.csv:
+            self.csv.close()
+        if self.bag is not None:
+            self.bag.close()
