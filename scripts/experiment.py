@@ -13,6 +13,7 @@ printed as the last line (JSON) and written to entry.json.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import math
@@ -95,10 +96,31 @@ def outcome(run_dir: str, code: int) -> dict:
     return out
 
 
-def run(subject, condition, repeat, out, duration=None, storage="mcap", single_process=False, env=None,
-        base=None, engine="graph") -> dict:
+def graph_argv(subject, condition, repeat, duration=None, base=None):
+    """(graph.py arguments of the experiment's parameters, seed, duration [s], params, draws,
+    description): what every engine runs for it."""
     seed, scen_duration, params, draws, description = overrides(subject, condition, repeat, base)
     duration = scen_duration if duration is None else duration
+    argv = ["--duration", str(duration), "--seed", str(seed % 100000)]
+    for node, values in params.items():
+        for name, value in values.items():
+            argv += ["-p", f"{node}.{name}:={json.dumps(value) if isinstance(value, str) else value}"]
+    return argv, seed, duration, params, draws, description
+
+
+def graph_document(subject, condition, repeat, duration=None, base=None):
+    """(the effective-parameters document graph.py builds for the experiment, seed): a batch
+    engine's input without bag or CSV (the sweep's)."""
+    import graph
+    argv, seed, *_ = graph_argv(subject, condition, repeat, duration, base)
+    return graph.document(argv), seed
+
+
+def run(subject, condition, repeat, out, duration=None, storage="mcap", single_process=False, env=None,
+        base=None, engine="graph", in_process=False) -> dict:
+    """Run one experiment through scripts/graph.py; in_process (batch engine only) calls it in
+    this process instead of a new interpreter (the protocol's workers reuse theirs)."""
+    argv, seed, duration, params, draws, description = graph_argv(subject, condition, repeat, duration, base)
     run_dir = os.path.join(out, f"{subject}_{condition}_r{repeat}")
     bag = os.path.join(run_dir, "bag")
     if os.path.exists(bag):
@@ -106,19 +128,20 @@ def run(subject, condition, repeat, out, duration=None, storage="mcap", single_p
     meta = {"scenario": condition, "description": description, "subject": subject, "repeat": repeat,
             "seed": seed, "rider_variability": draws}
     cmd = [sys.executable, os.path.join(ROOT, "scripts", "graph.py"), "--run-dir", run_dir, "--state-csv",
-           "--record", bag, "--storage", storage, "--duration", str(duration), "--seed", str(seed % 100000),
-           "--metadata", json.dumps(meta)]
+           "--record", bag, "--storage", storage, "--metadata", json.dumps(meta)] + argv
     if engine == "batch":
         cmd += ["--engine", "batch"]
     elif single_process:
         cmd.append("--single-process")
-    for node, values in params.items():
-        for name, value in values.items():
-            cmd += ["-p", f"{node}.{name}:={json.dumps(value) if isinstance(value, str) else value}"]
     start = time.monotonic()
     os.makedirs(run_dir, exist_ok=True)
     with open(os.path.join(run_dir, "graph.out"), "w", encoding="utf-8") as log:
-        code = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
+        if in_process and engine == "batch":
+            import graph
+            with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+                code = graph.main(cmd[2:])
+        else:
+            code = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
     entry = {"subject": subject, "condition": condition, "repeat": repeat, "seed": seed, "duration_s": duration,
              "bag": os.path.relpath(bag, out), "storage": storage, "parameters": params,
              "rider_variability": draws, "engine": engine, "wall_time_s": time.monotonic() - start,

@@ -489,7 +489,7 @@ def run_summary(run_dir: str, outcome: Outcome, nodes, wall: float, stop: Stop, 
     return summary
 
 
-def main(argv=None) -> int:
+def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--params", default=os.path.join(ROOT, "config", "graph.yaml"))
     parser.add_argument("--mode", choices=("lockstep", "realtime"))
@@ -513,6 +513,19 @@ def main(argv=None) -> int:
     parser.add_argument("--token", type=int, help="the commander token (default: a random one per run); "
                         "give the same one to every launcher of a graph split over hosts")
     parser.add_argument("-p", action="append", default=[], metavar="NODE.NAME:=VALUE")
+    return parser
+
+
+def document(argv) -> dict:
+    """The effective parameters (params.yaml's content) graph.py would run with these arguments
+    (the graph's own nodes; --with adds optional ones); ValueError when they are refused."""
+    args = make_parser().parse_args(argv)
+    nodes = [n for n in NODES if n.name not in args.without] + [n for n in OPTIONAL if n.name in args.extra]
+    return effective_parameters(args.params, args, nodes)
+
+
+def main(argv=None) -> int:
+    parser = make_parser()
     args = parser.parse_args(argv)
 
     unknown = set(args.without) - {n.name for n in NODES}

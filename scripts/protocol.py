@@ -2,10 +2,12 @@
 
     python scripts/protocol.py [--out runs/protocol] [--jobs 2] [--subjects ABCDEFG]
                                [--conditions forward_flat,...] [--repeats 3] [--duration S]
-                               [--storage mcap] [--processes]
+                               [--storage mcap] [--processes] [--engine graph|batch]
 
 Runs `jobs` experiments at a time (both cores), each in its own ROS domain, in lockstep, one
-process per experiment by default (--processes: one process per node). Prints a progress line
+process per experiment by default (--processes: one process per node). --engine batch runs the
+same cores without DDS (dicycle_batch.engine, bit for bit the graph's runs) in `jobs` worker
+processes that stay up for the whole protocol. Prints a progress line
 per finished run, and writes <out>/index.jsonl (one entry per run: subject, condition, seed,
 parameters, outcome, as it finishes) and <out>/index.csv at the end.
 """
@@ -17,12 +19,21 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import experiment  # noqa: E402
 
 ROOT = experiment.ROOT
+
+
+def warm_worker() -> None:
+    """A batch worker loads the engine (and numba's cached machine code) once, not per run."""
+    import dicycle_batch.engine  # noqa: F401
+
+
+def batch_run(job, out, duration, storage) -> dict:
+    return experiment.run(*job, out, duration, storage, engine="batch", in_process=True)
 
 
 def main(argv=None) -> int:
@@ -59,9 +70,13 @@ def main(argv=None) -> int:
         finally:
             free_domains.append(domain)
 
-    print(f"[protocol] {len(runs)} runs, {args.jobs} at a time, output {args.out}", flush=True)
-    with ThreadPoolExecutor(max_workers=args.jobs) as pool, open(index_path, "a", encoding="utf-8") as index:
-        futures = {pool.submit(one, job): job for job in runs}
+    print(f"[protocol] {len(runs)} runs, {args.jobs} at a time, output {args.out}"
+          f"{', batch engine in ' + str(args.jobs) + ' reused processes' if args.engine == 'batch' else ''}", flush=True)
+    pool = (ProcessPoolExecutor(max_workers=args.jobs, initializer=warm_worker) if args.engine == "batch"
+            else ThreadPoolExecutor(max_workers=args.jobs))
+    with pool, open(index_path, "a", encoding="utf-8") as index:
+        futures = ({pool.submit(batch_run, job, args.out, args.duration, args.storage): job for job in runs}
+                   if args.engine == "batch" else {pool.submit(one, job): job for job in runs})
         for done, fut in enumerate(as_completed(futures), 1):
             s, c, r = futures[fut]
             try:

@@ -17,12 +17,13 @@ SRC = Path(ROOT, "src")
 PURE = {
     "dicycle_common": ("errors", "defaults", "pairing", "summary"),
     "dicycle_plant": ("params", "equations", "terrain", "model", "linear", "simulation", "rider",
-                      "loop", "verdict", "config"),
+                      "loop", "verdict", "config", "messages"),
     "dicycle_estimator": ("sensors", "imu", "mount", "kalman", "complementary", "tracker", "config",
-                          "defaults"),
+                          "defaults", "messages"),
     "dicycle_controller": ("law", "supervisor", "controller", "scripted", "profiles", "controller_config",
-                           "ground_truth_run"),
+                           "ground_truth_run", "messages"),
     "dicycle_analysis": ("bags", "spectrum", "resonance", "closed_loop", "pipeline", "report", "figures"),
+    "dicycle_batch": ("engine", "sweep"),
 }
 NODES = {
     "dicycle_plant": ("plant_node",),
@@ -30,9 +31,10 @@ NODES = {
     "dicycle_controller": ("controller_node", "scripted_torque_node", "rider_profile_node"),
     "dicycle_analysis": ("recorder_node", "player_node", "analysis_node"),
 }
-# what a module outside the plant may take from it: the physics
+# what a module outside the plant may take from it: the physics (and, for the batch engine, the
+# PlantState conversion the plant node makes, so both build the same message)
 PLANT_PHYSICS = {"params", "equations", "terrain", "model", "linear", "simulation", "rider", "config",
-                 "loop", "verdict"}
+                 "loop", "verdict", "messages"}
 
 
 def modules_of(package):
@@ -92,6 +94,8 @@ LAYERS = {   # package: the dicycle packages it may import (docs/architecture.md
     "dicycle_estimator": {"dicycle_common", "dicycle_msgs", "dicycle_plant"},
     "dicycle_controller": {"dicycle_common", "dicycle_msgs", "dicycle_plant"},
     "dicycle_analysis": {"dicycle_common", "dicycle_msgs", "dicycle_plant", "dicycle_estimator"},
+    "dicycle_batch": {"dicycle_common", "dicycle_msgs", "dicycle_plant", "dicycle_estimator", "dicycle_controller",
+                      "dicycle_analysis"},
 }
 
 

@@ -183,9 +183,11 @@ class Graph:
         self.recorder = node_values(doc, "recorder") if "recorder" in doc else None
 
 
-def run(doc: dict, bag_writer=None) -> dict:
+def run(doc: dict, bag_writer=None, on_period=None) -> dict:
     """Run the document's graph to its verdict; the plant's result (plant.json's content, also
-    written to plant.result_json when set), with the engine's own wall time added."""
+    written to plant.result_json when set), with the engine's own wall time added.
+    on_period(stamp_ns, outputs, estimate or None, command or None) sees every state t_k (the
+    final one included) once the loop has answered it."""
     start = time.perf_counter()
     g = Graph(doc)
     out = BagOut(g, doc, bag_writer) if (g.recorder is not None or bag_writer is not None
@@ -201,11 +203,11 @@ def run(doc: dict, bag_writer=None) -> dict:
             if out:
                 out.state(stamp, outputs)
             frame = g.frame.sample(state)
-            if g.rider is not None:
+            if g.rider is not None and out:      # only a bag reads the rider's IMU (its own noise stream)
                 rider = g.rider.sample(state)
-                if out and rider is not None:
+                if rider is not None:
                     out.imu(stamp, "/rider/imu/data_raw", g.rider, rider)
-            answer = None
+            answer = est = None
             if frame is not None:
                 accel, gyro, _angle, enc_speed = frame
                 encoder = enc_speed if g.frame.cfg.publish_encoder else None
@@ -219,6 +221,8 @@ def run(doc: dict, bag_writer=None) -> dict:
                     if out:
                         out.estimate(stamp, raw, est, g.estimator)
                         out.command(stamp, cmd, g.controller, speed)
+            if on_period is not None:
+                on_period(stamp, outputs, est, answer)
             if g.profile is not None:
                 torque, pedal = g.profile.at(stamp)
                 if out:
@@ -246,7 +250,9 @@ def run(doc: dict, bag_writer=None) -> dict:
         if out:
             out.close()
     result = record.result(loop, cfg, failed, None, None)
+    energy = g.controller.core.energy
     result["engine"] = {"name": "batch", "wall_time_s": time.perf_counter() - start}
+    result["controller_energy_J"] = {"motor": energy.motor, "regenerated": energy.regenerated, "pedal": energy.pedal}
     if cfg.result_json:
         with open(cfg.result_json, "w", encoding="utf-8") as fh:
             json.dump(result, fh, indent=2)
@@ -261,11 +267,11 @@ class BagOut:
     def __init__(self, g: Graph, doc: dict, bag_writer=None):
         from dicycle_analysis.bags import DICYCLE_TOPICS, BagWriter
         from dicycle_common.summary import StateCsvWriter
-        from dicycle_controller.controller_node import status_message, torque_message
-        from dicycle_estimator.estimator_node import orientation_message, tilt_message
-        from dicycle_estimator.imu_node import encoder_message, raw_imu_message
+        from dicycle_controller.messages import status_message, torque_message
+        from dicycle_estimator.messages import (encoder_message, orientation_message, raw_imu_message,
+                                                tilt_message)
         from dicycle_msgs.msg import RiderTorque
-        from dicycle_plant.plant_node import state_message, to_time
+        from dicycle_plant.messages import state_message, to_time
         from rclpy.serialization import serialize_message
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import Header

@@ -35,17 +35,24 @@ class StateCsvWriter:
             self._file = None
 
 
+def settling_time(t, pitch, band: float = math.radians(SETTLE_BAND_DEG)):
+    """The time [s] from which |pitch| [rad] stays within `band` [rad] to the end; None when the
+    last sample lies outside it."""
+    settle = None
+    for ti, p in zip(reversed(list(t)), reversed(list(pitch))):
+        if abs(p) > band:
+            break
+        settle = ti
+    return settle
+
+
 def summarize(path: str, settle_band: float = math.radians(SETTLE_BAND_DEG)) -> dict:
     """Key figures of a run: duration, peak |pitch|, settling time into +-settle_band [rad]."""
     with open(path, newline="", encoding="utf-8") as fh:
         rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
     if not rows:
         raise ValueError(f"{path} holds no state rows")
-    settle = None
-    for r in reversed(rows):
-        if abs(r["pitch"]) > settle_band:
-            break
-        settle = r["t"]
+    settle = settling_time([r["t"] for r in rows], [r["pitch"] for r in rows], settle_band)
     return {
         "samples": len(rows),
         "duration_s": rows[-1]["t"] - rows[0]["t"],

@@ -34,6 +34,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 
 from .controller import BalanceController
+from .messages import status_message, torque_message
 from .controller_config import LIVE, PARAMETERS, ControllerNodeConfig, settings_from_values
 from .supervisor import ACTIVE
 
@@ -42,23 +43,6 @@ NS = 1_000_000_000
 
 def stamp_ns(stamp) -> int:
     return stamp.sec * NS + stamp.nanosec
-
-
-def torque_message(header, cmd, token: int) -> WheelTorque:
-    out = WheelTorque(torque=cmd.torque, motor_current=cmd.current, controller_state=cmd.state, token=token)
-    out.header = header
-    return out
-
-
-def status_message(stamp, cmd, core: BalanceController, rider_present: bool, estimate_age: float,
-                   speed: float) -> ControllerStatus:
-    """controller_status; estimate_age [s] is wall time (the one field a rerun does not repeat)."""
-    status = ControllerStatus(state=cmd.state, state_name=cmd.state_name, reason=cmd.reason,
-                              mode=core.settings.mode, rider_present=rider_present, estimate_age=estimate_age,
-                              wheel_speed=speed, motor_power=cmd.motor_power, pedal_power=cmd.pedal_power,
-                              regenerated_energy=core.energy.regenerated)
-    status.header.stamp = stamp
-    return status
 
 
 class ControllerNode(Node):

@@ -27,56 +27,8 @@ from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 
 from .config import ESTIMATOR_PARAMETERS, SENSOR_PARAMETERS, EstimatorConfig
 from .defaults import node_defaults
-from .tracker import NS, TiltTracker, pitch_orientation
-
-UNESTIMATED_ANGLE_VARIANCE = 1e6   # roll and yaw are not estimated [rad^2]
-
-
-def stamp_ns(stamp) -> int:
-    return stamp.sec * NS + stamp.nanosec
-
-
-def imu_vectors(msg: Imu) -> tuple:
-    """(accel xyz [m/s^2], angular rate xyz [rad/s]) of a sensor_msgs/Imu, as the tracker takes them."""
-    a, w = msg.linear_acceleration, msg.angular_velocity
-    return (a.x, a.y, a.z), (w.x, w.y, w.z)
-
-
-def orientation_message(raw: Imu, est, body_sensor: tuple) -> Imu:
-    """imu/data: the raw message plus the sensor frame's orientation (pitch only) and its
-    variance; body_sensor is the mount quaternion (x, y, z, w) of AxisMap.quaternion()."""
-    out = raw                       # taken for this callback only: filled in place
-    q = out.orientation
-    q.x, q.y, q.z, q.w = pitch_orientation(est.theta, body_sensor)
-    var = float(est.covariance[0, 0]) if est.covariance is not None else UNESTIMATED_ANGLE_VARIANCE
-    cov = np.full(9, 0.0)
-    cov[0] = cov[8] = UNESTIMATED_ANGLE_VARIANCE
-    cov[4] = var
-    out.orientation_covariance = cov
-    return out
-
-
-def tilt_message(raw: Imu, est, tracker: TiltTracker) -> TiltEstimate:
-    msg = TiltEstimate()
-    msg.header = raw.header
-    msg.theta, msg.theta_rate, msg.gyro_bias = est.theta, est.theta_rate, est.gyro_bias
-    filt = tracker.filter
-    msg.filter_name = filt.name
-    msg.state_names = list(filt.state_names)
-    if est.covariance is not None:
-        msg.theta_variance = float(est.covariance[0, 0])
-        msg.gyro_bias_variance = float(est.covariance[1, 1])
-        msg.covariance = [float(v) for v in est.covariance.ravel()]
-    else:
-        msg.theta_variance = msg.gyro_bias_variance = math.nan
-    msg.theta_rate_variance = float(est.rate_variance)
-    msg.innovation, msg.nis = float(est.innovation), float(est.nis)
-    msg.accel_norm_error = float(est.norm_error)
-    msg.accel_update_used = est.update_used
-    msg.gated_count = tracker.counters.gated
-    msg.dropped_count = tracker.counters.dropped
-    return msg
-
+from .messages import imu_vectors, orientation_message, stamp_ns, tilt_message
+from .tracker import TiltTracker
 
 class EstimatorNode(Node):
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 from dicycle_msgs.msg import PlantState
 from dicycle_common.node_main import node_main
 from rclpy.node import Node
@@ -25,32 +24,8 @@ from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 from .config import IMU_PARAMETERS, SENSOR_PARAMETERS, ImuNodeConfig
 from .defaults import node_defaults
 from .imu import SensorHead
+from .messages import encoder_message, raw_imu_message
 from .sensors import SensorError
-
-UNMEASURED_RATE_VARIANCE = 1e6   # x and z of a single-axis gyro: reported 0 with this variance [(rad/s)^2]
-
-
-def raw_imu_message(stamp, frame_id: str, accel, rate: float, accel_var, rate_var) -> Imu:
-    msg = Imu()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.orientation_covariance[0] = -1.0          # REP-145 / Imu.msg: no orientation estimate
-    msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(a) for a in accel)
-    msg.angular_velocity.y = float(rate)
-    cov = np.zeros(9)
-    cov[[0, 4, 8]] = accel_var
-    msg.linear_acceleration_covariance = cov.tolist()
-    msg.angular_velocity_covariance = [UNMEASURED_RATE_VARIANCE, 0.0, 0.0, 0.0, float(rate_var), 0.0,
-                                       0.0, 0.0, UNMEASURED_RATE_VARIANCE]
-    return msg
-
-
-def encoder_message(stamp, angle: float, speed: float) -> JointState:
-    msg = JointState(name=["wheel"], position=[angle], velocity=[speed])
-    msg.header.stamp = stamp
-    msg.header.frame_id = "wheel"
-    return msg
-
 
 class ImuNode(Node):
 

@@ -14,7 +14,6 @@ from collections import OrderedDict, deque
 
 import numpy as np
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dicycle_msgs.msg import PlantState, RiderTorque, WheelTorque
 from rclpy.duration import Duration
@@ -25,6 +24,7 @@ from rosgraph_msgs.msg import Clock
 from .config import PARAMETERS, PlantConfig
 from dicycle_common.node_main import node_main
 from .loop import NS, PlantLoop
+from .messages import from_time, state_message, to_time
 from dicycle_common.output_gate import OutputGate, parse_wait_readers
 from .params import ParameterError
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
@@ -36,24 +36,6 @@ from .verdict import Deadlines, RunRecord
 # Latencies count from t = 1 s: before it the estimator and the controller wait for their first
 # encoder sample (up to encoder_wait), which is start-up, not the loop's latency.
 LATENCY_FROM_NS = NS
-
-
-def to_time(stamp_ns: int) -> Time:
-    return Time(sec=stamp_ns // NS, nanosec=stamp_ns % NS)
-
-
-def from_time(stamp) -> int:
-    return stamp.sec * NS + stamp.nanosec
-
-
-def state_message(stamp_ns: int, frame_id: str, outputs: dict) -> PlantState:
-    """PlantState of the simulator's outputs (Simulator.outputs, named as the fields) at stamp_ns."""
-    msg = PlantState()
-    msg.header.stamp = to_time(stamp_ns)
-    msg.header.frame_id = frame_id
-    for name, value in outputs.items():
-        setattr(msg, name, value)
-    return msg
 
 
 class PlantNode(Node):

@@ -1,0 +1,23 @@
+"""The controller node's messages, free of rclpy (the node and the batch engine build them here)."""
+from __future__ import annotations
+
+from dicycle_msgs.msg import ControllerStatus, WheelTorque
+
+from .controller import BalanceController
+
+
+def torque_message(header, cmd, token: int) -> WheelTorque:
+    out = WheelTorque(torque=cmd.torque, motor_current=cmd.current, controller_state=cmd.state, token=token)
+    out.header = header
+    return out
+
+
+def status_message(stamp, cmd, core: BalanceController, rider_present: bool, estimate_age: float,
+                   speed: float) -> ControllerStatus:
+    """controller_status; estimate_age [s] is wall time (the one field a rerun does not repeat)."""
+    status = ControllerStatus(state=cmd.state, state_name=cmd.state_name, reason=cmd.reason,
+                              mode=core.settings.mode, rider_present=rider_present, estimate_age=estimate_age,
+                              wheel_speed=speed, motor_power=cmd.motor_power, pedal_power=cmd.pedal_power,
+                              regenerated_energy=core.energy.regenerated)
+    status.header.stamp = stamp
+    return status

@@ -1,0 +1,84 @@
+"""The imu and estimator nodes' messages, free of rclpy (the nodes and the batch engine build
+them here): sensor_msgs/Imu and JointState of a sample, TiltEstimate and imu/data of an estimate."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from dicycle_msgs.msg import TiltEstimate
+from sensor_msgs.msg import Imu, JointState
+
+from .tracker import NS, TiltTracker, pitch_orientation
+
+UNMEASURED_RATE_VARIANCE = 1e6   # x and z of a single-axis gyro: reported 0 with this variance [(rad/s)^2]
+
+
+def raw_imu_message(stamp, frame_id: str, accel, rate: float, accel_var, rate_var) -> Imu:
+    msg = Imu()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.orientation_covariance[0] = -1.0          # REP-145 / Imu.msg: no orientation estimate
+    msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(a) for a in accel)
+    msg.angular_velocity.y = float(rate)
+    cov = np.zeros(9)
+    cov[[0, 4, 8]] = accel_var
+    msg.linear_acceleration_covariance = cov.tolist()
+    msg.angular_velocity_covariance = [UNMEASURED_RATE_VARIANCE, 0.0, 0.0, 0.0, float(rate_var), 0.0,
+                                       0.0, 0.0, UNMEASURED_RATE_VARIANCE]
+    return msg
+
+
+def encoder_message(stamp, angle: float, speed: float) -> JointState:
+    msg = JointState(name=["wheel"], position=[angle], velocity=[speed])
+    msg.header.stamp = stamp
+    msg.header.frame_id = "wheel"
+    return msg
+
+
+def stamp_ns(stamp) -> int:
+    return stamp.sec * NS + stamp.nanosec
+
+
+UNESTIMATED_ANGLE_VARIANCE = 1e6   # roll and yaw are not estimated [rad^2]
+
+
+def imu_vectors(msg: Imu) -> tuple:
+    """(accel xyz [m/s^2], angular rate xyz [rad/s]) of a sensor_msgs/Imu, as the tracker takes them."""
+    a, w = msg.linear_acceleration, msg.angular_velocity
+    return (a.x, a.y, a.z), (w.x, w.y, w.z)
+
+
+def orientation_message(raw: Imu, est, body_sensor: tuple) -> Imu:
+    """imu/data: the raw message plus the sensor frame's orientation (pitch only) and its
+    variance; body_sensor is the mount quaternion (x, y, z, w) of AxisMap.quaternion()."""
+    out = raw                       # taken for this callback only: filled in place
+    q = out.orientation
+    q.x, q.y, q.z, q.w = pitch_orientation(est.theta, body_sensor)
+    var = float(est.covariance[0, 0]) if est.covariance is not None else UNESTIMATED_ANGLE_VARIANCE
+    cov = np.full(9, 0.0)
+    cov[0] = cov[8] = UNESTIMATED_ANGLE_VARIANCE
+    cov[4] = var
+    out.orientation_covariance = cov
+    return out
+
+
+def tilt_message(raw: Imu, est, tracker: TiltTracker) -> TiltEstimate:
+    msg = TiltEstimate()
+    msg.header = raw.header
+    msg.theta, msg.theta_rate, msg.gyro_bias = est.theta, est.theta_rate, est.gyro_bias
+    filt = tracker.filter
+    msg.filter_name = filt.name
+    msg.state_names = list(filt.state_names)
+    if est.covariance is not None:
+        msg.theta_variance = float(est.covariance[0, 0])
+        msg.gyro_bias_variance = float(est.covariance[1, 1])
+        msg.covariance = [float(v) for v in est.covariance.ravel()]
+    else:
+        msg.theta_variance = msg.gyro_bias_variance = math.nan
+    msg.theta_rate_variance = float(est.rate_variance)
+    msg.innovation, msg.nis = float(est.innovation), float(est.nis)
+    msg.accel_norm_error = float(est.norm_error)
+    msg.accel_update_used = est.update_used
+    msg.gated_count = tracker.counters.gated
+    msg.dropped_count = tracker.counters.dropped
+    return msg

@@ -1,0 +1,79 @@
+"""The batch engine against the node graph: the same run bit for bit, the same verdicts."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import experiment
+from loop_digest import bag_digest
+from ros_helpers import finish, graph_process
+
+from dicycle_analysis.bags import read_messages
+from dicycle_common.errors import ParameterError
+
+# every topic the lockstep loop publishes, with its messages per run of 12 s (1201 periods)
+LOOP_TOPICS = {"/state", "/clock", "/imu/data_raw", "/rider/imu/data_raw", "/wheel_encoder", "/tilt",
+               "/imu/data", "/wheel_torque", "/controller_status"}
+
+
+@pytest.mark.parametrize("condition", experiment.CONDITIONS)
+def test_the_batch_engine_reproduces_the_graph_bit_for_bit(tmp_path, condition):
+    """Subject A, repeat 1 of each condition through the node graph and through the batch
+    engine: every field of every message on every loop topic (decoded, in stamp order) agrees;
+    only the wall-time estimate_age and the token (drawn per run) are left out."""
+    runs = {engine: experiment.run("A", condition, 1, str(tmp_path / engine), engine=engine)
+            for engine in ("graph", "batch")}
+    for engine, entry in runs.items():
+        assert entry["outcome"]["verdict"] == "balanced", (engine, entry["outcome"])
+    digests = {engine: bag_digest(tmp_path / engine / entry["bag"]) for engine, entry in runs.items()}
+    assert LOOP_TOPICS <= set(digests["graph"])
+    assert digests["batch"] == digests["graph"]
+    assert digests["graph"]["/state"]["count"] == 1201
+    for name in ("peak_abs_pitch_deg", "distance_m", "samples"):
+        assert runs["batch"]["outcome"][name] == runs["graph"]["outcome"][name], name
+
+
+def test_the_digest_tells_a_changed_run_apart(tmp_path):
+    """The check above can fail: another seed changes the sensor noise, and the digest sees it."""
+    a = experiment.run("A", "forward_flat", 1, str(tmp_path / "one"), duration=1.0, engine="batch")
+    b = experiment.run("A", "forward_flat", 2, str(tmp_path / "two"), duration=1.0, engine="batch")
+    da, db = (bag_digest(tmp_path / d / e["bag"]) for d, e in (("one", a), ("two", b)))
+    assert da["/clock"] == db["/clock"]
+    assert da["/imu/data_raw"] != db["/imu/data_raw"] and da["/state"] != db["/state"]
+
+
+def test_a_fall_is_a_fall_in_the_batch_engine_too(tmp_path):
+    code, out = finish(graph_process(tmp_path, "--engine", "batch", "--duration", "8",
+                                     "-p", "controller.k3:=-5.0"), 120)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert code == 3 and summary["verdict"] == "fell", out
+    assert summary["engine"] == "batch" and summary["plant"]["engine"]["name"] == "batch"
+
+
+@pytest.mark.parametrize("args, refused", [
+    (["-p", "plant.frame_mas:=50.0"], "frame_mas"),                  # a typo: graph.py refuses it
+    (["-p", "estimator.filter:=foo"], "filter"),                     # the node's own check
+    (["-p", "controller.k1:=1e9"], "k1"),                            # out of the declared range
+])
+def test_bad_parameters_are_refused_as_the_nodes_refuse_them(tmp_path, args, refused):
+    code, out = finish(graph_process(tmp_path, "--engine", "batch", "--duration", "1", *args), 120)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert code == 2 and summary["verdict"] == "bad parameters" and refused in summary["verdict_line"], out
+
+
+def test_realtime_is_refused_before_anything_runs(tmp_path):
+    code, out = finish(graph_process(tmp_path, "--engine", "batch", "--mode", "realtime"), 60)
+    assert code == 2 and "lockstep" in out
+
+
+def test_the_engine_refuses_a_node_it_does_not_run():
+    from dicycle_batch.engine import Graph
+    with pytest.raises(ParameterError, match="missing"):
+        Graph({"plant": {"ros__parameters": {"duration": 1.0}}})
+
+
+def test_a_batch_bag_is_read_by_the_analysis_as_a_graph_bag(tmp_path):
+    entry = experiment.run("A", "forward_bump", 1, str(tmp_path), duration=2.0, engine="batch")
+    topics = {m.topic for m in read_messages(tmp_path / entry["bag"])}
+    assert LOOP_TOPICS <= topics

@@ -1,0 +1,169 @@
+"""Sweeps: spec expansion, Dask (a LocalCluster and a loopback cluster started here), Parquet
+rows, resuming after a kill, failing runs as rows."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import ROOT
+from dicycle_batch.sweep import BASE_COLUMNS, SpecError, points, run_key, runs
+
+SWEEP = os.path.join(ROOT, "scripts", "sweep.py")
+SPEC = {"subjects": ["A", "G"], "conditions": ["forward_bump"], "repeats": [1], "duration": 3.0,
+        "sample": {"n": 10, "seed": 3, "params": {"controller.k1": {"uniform": [150, 900]},
+                                                   "controller.k3": {"loguniform": [2, 80]}}}}
+
+
+def write_spec(tmp_path, spec, name="spec.yaml"):
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def sweep(*args, timeout=300):
+    out = subprocess.run([sys.executable, SWEEP, *map(str, args), "--no-progress"], capture_output=True,
+                         text=True, timeout=timeout)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return out.stdout
+
+
+def rows(path):
+    import pyarrow.parquet as pq
+    return sorted(pq.read_table(path).to_pylist(), key=lambda r: r["key"])
+
+
+def without_wall_time(rs):
+    """The rows as JSON text (so that NaN equals NaN), without the wall time."""
+    return [json.dumps({k: v for k, v in r.items() if k != "wall_time_s"}, sort_keys=True) for r in rs]
+
+
+def test_a_grid_is_the_product_of_its_axes_and_a_sample_repeats_with_its_seed():
+    grid = points({"grid": {"controller.k1": {"from": 100, "to": 200, "num": 3}, "controller.k3": [5, 10]}})
+    assert len(grid) == 6 and grid[0] == {"controller.k1": 100.0, "controller.k3": 5}
+    assert points(SPEC) == points(SPEC) and len(points(SPEC)) == 10
+    assert points(SPEC) != points({**SPEC, "sample": {**SPEC["sample"], "seed": 4}})
+    assert len(runs(SPEC)) == 20
+    one = runs(SPEC)[0]
+    assert run_key(one, "v1") == run_key(json.loads(json.dumps(one)), "v1") != run_key(one, "v2")
+
+
+@pytest.mark.parametrize("spec, message", [
+    ({"grid": {"controller.k1": [1]}, "sample": {}}, "exactly one"),
+    ({"grid": {"k1": [1.0]}}, "node.name"),
+    ({"grid": {"controller.k1": {"from": 1, "to": 2}}}, "controller.k1"),
+    ({"sample": {"n": 2, "seed": 1, "params": {"controller.k1": {"normal": [0, 1]}}}}, "controller.k1"),
+    ({"grid": {"controller.k1": [1.0]}, "subject": ["A"]}, "unknown spec keys"),
+])
+def test_a_bad_spec_is_refused_naming_the_key(spec, message):
+    with pytest.raises(SpecError, match=message):
+        runs(spec)
+
+
+def test_a_local_and_a_loopback_cluster_give_identical_rows(tmp_path):
+    spec = write_spec(tmp_path, SPEC)
+    sweep(spec, "--out", tmp_path / "local.parquet", "--workers", "2")
+    port = free_port()
+    env = dict(os.environ)
+    procs = [subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)]
+    try:
+        for _ in range(2):
+            procs.append(subprocess.Popen(["dask", "worker", f"tcp://127.0.0.1:{port}", "--nthreads", "1",
+                                           "--host", "127.0.0.1", "--no-dashboard"], env=env,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                          start_new_session=True))
+        wait_for_workers(port, 2, timeout=90)
+        sweep(spec, "--out", tmp_path / "cluster.parquet", "--scheduler", f"tcp://127.0.0.1:{port}")
+    finally:
+        for p in reversed(procs):
+            os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
+    local, cluster = rows(tmp_path / "local.parquet"), rows(tmp_path / "cluster.parquet")
+    assert len(local) == 20 and len({r["key"] for r in local}) == 20
+    assert without_wall_time(local) == without_wall_time(cluster)
+    assert {r["verdict"] for r in local} <= {"balanced", "fell"}
+    assert any(r["verdict"] == "balanced" and r["clear_swing"] for r in local)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for_workers(port, n, timeout):
+    from dask.distributed import Client
+    with Client(f"tcp://127.0.0.1:{port}", timeout=timeout) as client:
+        client.wait_for_workers(n, timeout=timeout)
+
+
+def recorded_keys(path: Path) -> dict:
+    """{key: row} of what a sweep has recorded so far: its parts and its pending journal."""
+    import pyarrow.parquet as pq
+    found = {}
+    for part in path.glob("part-*.parquet"):
+        found.update({r["key"]: r for r in pq.read_table(part).to_pylist()})
+    journal = path / "_pending.jsonl"
+    if journal.exists():
+        for line in journal.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except ValueError:
+                continue
+            found[row["key"]] = row
+    return found
+
+
+def test_a_killed_sweep_resumes_losing_and_repeating_nothing(tmp_path):
+    spec = write_spec(tmp_path, {**SPEC, "duration": 8.0})
+    out = tmp_path / "r.parquet"
+    proc = subprocess.Popen([sys.executable, SWEEP, str(spec), "--out", str(out), "--workers", "1",
+                             "--flush-rows", "3", "--no-progress"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    deadline = time.monotonic() + 240
+    while len(recorded_keys(out)) < 5 and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)           # the driver and its workers, mid-sweep
+    proc.wait(timeout=30)
+    before = recorded_keys(out)
+    assert 5 <= len(before) < 20, proc.stdout.read()
+    log = sweep(spec, "--out", out, "--workers", "1")
+    assert f"{len(before)} already in" in log and f"{20 - len(before)} to run" in log, log
+    after = {r["key"]: r for r in rows(out)}
+    assert len(after) == 20 == len(rows(out))                       # nothing twice
+    for key, row in before.items():                                 # nothing lost or rerun
+        assert after[key]["wall_time_s"] == pytest.approx(row["wall_time_s"])
+    assert "0 to run" in sweep(spec, "--out", out, "--workers", "1")
+
+
+def test_a_run_that_fails_is_a_row_with_its_error_and_the_schema_is_fixed(tmp_path):
+    import pyarrow.parquet as pq
+    spec = write_spec(tmp_path, {"subjects": ["A"], "conditions": ["forward_flat"], "repeats": [1],
+                                 "duration": 1.0, "grid": {"estimator.filter": ["kalman", "nonsense"],
+                                                           "controller.k1": [340]}})
+    sweep(spec, "--out", tmp_path / "e.parquet", "--workers", "1")
+    by_filter = {r["estimator.filter"]: r for r in rows(tmp_path / "e.parquet")}
+    assert by_filter["kalman"]["verdict"] == "balanced" and by_filter["kalman"]["error"] == ""
+    bad = by_filter["nonsense"]
+    assert bad["verdict"] == "bad parameters" and bad["exit_code"] == 2 and "filter" in bad["error"]
+    schema = pq.read_table(tmp_path / "e.parquet").schema
+    for name, kind in BASE_COLUMNS:
+        assert str(schema.field(name).type) == {"string": "string", "int64": "int64", "float64": "double",
+                                                "bool_": "bool"}[kind], name
+    assert str(schema.field("estimator.filter").type) == "string"
+    assert str(schema.field("controller.k1").type) == "double"
