@@ -194,6 +194,10 @@ def effective_parameters(path: str, args, nodes) -> dict:
         for offset, name in enumerate(("frame_imu", "rider_imu")):
             if name in doc:
                 doc[name]["ros__parameters"]["seed"] = args.seed * 2 + offset
+    if "plant" in names and "controller" in names:
+        # the controller then knows when the run is over, however long the shutdown takes
+        doc["controller"]["ros__parameters"].setdefault(
+            "run_end", float(plant.get("duration", node_defaults(SPECS["plant"])["duration"])))
     token = args.token if args.token is not None else secrets.randbelow(2 ** 63 - 2) + 1
     for name in ("plant", "controller"):
         if name in names:

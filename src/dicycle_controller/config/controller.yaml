@@ -23,5 +23,6 @@
     mat_default: true            # mat state until a mat_pressed message arrives (the paper's weights on the mat)
     wheel_radius: 0.2413         # as the plant's wheel_radius, for the speed [m]
     encoder_wait: 0.5            # wall time an estimate waits for the encoder sample of its stamp (lockstep determinism under load) [s]
+    run_end: 0.0                 # sim time of the run's last state; scripts/graph.py sets the plant's duration, 0 = not known [s]
     command_token: 0             # WheelTorque.token, as the plant's command_token; scripts/graph.py draws one per run [-]
     wait_readers: ""             # "wheel_torque:N,controller_status:M" matched before subscribing to tilt

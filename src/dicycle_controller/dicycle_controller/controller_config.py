@@ -32,6 +32,8 @@ PARAMETERS = {
     "mat_default": (bool, "", "rider mat state until a mat_pressed message arrives", None, None),
     "wheel_radius": (float, "m", "wheel radius for the speed, as in the plant", 0.05, 1.0),
     "encoder_wait": (float, "s", "wall time an estimate waits for the encoder sample of its stamp", 0.0, 10.0),
+    "run_end": (float, "s", "sim time of the run's last state (scripts/graph.py sets the plant's duration): "
+                "once it is answered the run is over and the watchdog stays quiet, 0 = not known", 0.0, 1e7),
     "command_token": (int, "-", "WheelTorque token the plant obeys (scripts/graph.py draws one per run)",
                       0, 2 ** 63 - 1),
     "wait_readers": (str, "", "'wheel_torque:N,controller_status:M': matched readers each output needs before "
@@ -51,12 +53,14 @@ class ControllerNodeConfig:
     wheel_radius: float
     encoder_wait: float
     command_token: int
+    run_end: float = 0.0
 
     @classmethod
     def from_values(cls, v: dict) -> "ControllerNodeConfig":
         return cls(settings=settings_from_values(v), auto_power_on=bool(v["auto_power_on"]),
                    mat_default=bool(v["mat_default"]), wheel_radius=float(v["wheel_radius"]),
-                   encoder_wait=float(v["encoder_wait"]), command_token=int(v["command_token"]))
+                   encoder_wait=float(v["encoder_wait"]), command_token=int(v["command_token"]),
+                   run_end=float(v["run_end"]))
 
 
 def settings_from_values(v: dict) -> ControllerSettings:

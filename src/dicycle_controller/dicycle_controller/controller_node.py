@@ -147,9 +147,15 @@ class ControllerNode(Node):
             accepted, reason = power
             (self.get_logger().info if accepted else self.get_logger().warn)(f"auto power-on: {reason}")
         self._publish(msg.header, cmd, speed)
+        if 0.0 < self.cfg.run_end <= stamp_ns(msg.header.stamp) / NS and not self.run_over:
+            # the plant's last state is answered: what follows is the graph shutting down, not a stale estimate
+            self.run_over = True
+            self.get_logger().info(f"answered the run's last state (t = {self.cfg.run_end:g} s): run over")
 
     def _watchdog(self):
         self._release_expired()
+        if self.run_over:
+            return
         if self.clock_sub is None and self._stale():
             # the lockstep plant re-sends its waiting state and clock every resend_period
             self.clock_sub = self.create_subscription(Clock, "/clock", self._on_clock, self.reliable)

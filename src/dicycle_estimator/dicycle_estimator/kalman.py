@@ -37,7 +37,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from dicycle_plant.params import GRAVITY
 
@@ -137,6 +136,7 @@ class TiltKalman:
         self.odometry = odometry
         self.state_names = ("theta", "gyro_bias") + (("speed", "accel") if odometry else ())
         n = len(self.state_names)
+        from filterpy.kalman import KalmanFilter   # 0.7 s of imports (scipy.stats): only where a filter runs
         self.kf = KalmanFilter(dim_x=n, dim_z=1, dim_u=1)
         self.kf.inv = np.reciprocal       # filterpy's inverse hook: S is 1x1 for every update here
         self.h_accel = np.zeros((1, n))
