@@ -161,18 +161,51 @@ def lockstep(duration: float, run_dir: str, executor: str):
     return loop, float(rtf.group(1)), per_period
 
 
+def start_up(run_dir_base: str, runs: int) -> list:
+    """The launcher's timeline (summary.json timeline_s) of `runs` default graphs of 0.1 s."""
+    out = []
+    for k in range(runs):
+        run_dir = f"{run_dir_base}-{k}"
+        t0 = time.monotonic()
+        subprocess.run([sys.executable, os.path.join(HERE, "graph.py"), "--duration", "0.1", "--run-dir", run_dir],
+                       capture_output=True, text=True, timeout=120, check=True)
+        wall = time.monotonic() - t0
+        with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+            out.append(dict(json.load(fh)["timeline_s"], launcher_wall=wall))
+    return out
+
+
+def print_start_up(timelines: list) -> None:
+    keys = [k for k in timelines[0] if "->" in k]
+    med = {k: statistics.median(t[k] for t in timelines) for k in timelines[0]}
+    print(f"start-up and shutdown of the default multi-process graph, --duration 0.1, medians of {len(timelines)} "
+          "runs [s] (CLOCK_MONOTONIC events of the launcher and the plant):")
+    for k in keys:
+        print(f"  {k:<36} {med[k]:7.3f}")
+    print(f"  launch -> t = 0 published {med['start_up']:.3f} (goal <= 1.5; runs "
+          f"{min(t['start_up'] for t in timelines):.3f}-{max(t['start_up'] for t in timelines):.3f}); "
+          f"last period -> every node gone {med['shutdown']:.3f} (goal <= 0.5); "
+          f"graph.py launch to exit {med['launcher_wall']:.3f}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--echo", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--seconds", type=float, default=5.0, help="ring measuring time [s wall]")
     parser.add_argument("--duration", type=float, default=20.0, help="closed-loop simulated time [s]")
     parser.add_argument("--repeat", type=int, default=3, help="ring / closed-loop pairs per executor")
+    parser.add_argument("--start-up-runs", type=int, default=5, help="0.1 s graphs timed for the start-up breakdown")
+    parser.add_argument("--only-start-up", action="store_true", help="just the start-up and shutdown breakdown")
     args = parser.parse_args()
     if args.echo is not None:
         return echo(args.echo, args.seconds)
 
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
+        timelines = start_up(os.path.join(tmp, "start-up"), args.start_up_runs)
+        if args.only_start_up:
+            print_start_up(timelines)
+            return 0
         for executor in ("lean", "single"):
             runs = []
             for r in range(args.repeat):         # ring and loop alternate: load hits both alike
@@ -207,6 +240,7 @@ def main() -> int:
         nodes = "  ".join(f"{n} {c:.3f}" for n, c in cpu.items())
         print(f"  {executor:<7} ring hop {hop_cpu:.3f} | loop: {nodes}  total {total:.3f} "
               f"(>= {total / 2:.3f} ms per period on 2 cores)")
+    print_start_up(timelines)
     lat = deadlines["latency"]
     print(f"realtime (LeanExecutor): {deadlines['on_time']} of {deadlines['periods']} periods on their own torque, "
           f"{deadlines['late']} late, {deadlines['missed']} missed; state -> torque latency of the on-time ones: "

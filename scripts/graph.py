@@ -288,6 +288,7 @@ class Child:
 class Stop:
     signal: int | None = None
     children: list = field(default_factory=list)
+    timeline: dict = field(default_factory=dict)     # launcher events [monotonic s]
 
 
 @dataclass
@@ -388,6 +389,7 @@ def read_result(path: str):
 
 
 def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict) -> Outcome:
+    stop.timeline["launched"] = time.monotonic()
     for spec in nodes:
         exe = os.path.join(ROOT, "install", spec.package, "lib", spec.package, spec.executable)
         log = open(os.path.join(run_dir, f"{spec.name}.log"), "w", encoding="utf-8")
@@ -406,7 +408,9 @@ def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict) -> Outcome
         dead = next((c for c in stop.children if c is not plant and c.proc.poll() is not None), None)
         if dead is None:
             time.sleep(0.02)
+    stop.timeline["plant_exited" if dead is None and plant is not None else "first_exit"] = time.monotonic()
     stop_children(stop.children, STOP_GRACE if dead is None and stop.signal is None else FAULT_GRACE)
+    stop.timeline["all_exited"] = time.monotonic()
     result = read_result(os.path.join(run_dir, "plant.json"))
     if stop.signal is not None:
         return Outcome("stopped by signal", f"stopped by signal {stop.signal}", result)
@@ -475,6 +479,26 @@ def run_batch(doc: dict) -> Outcome:
                    result["verdict_line"], result)
 
 
+def start_up_timeline(launcher: dict, plant: dict) -> dict:
+    """Where a multi-process run's wall time went [s], each span between consecutive events:
+    launch -> the plant's modules imported -> plant node built -> t = 0 published (every reader
+    matched) -> the verdict -> the result written -> the plant's process gone -> every node gone."""
+    if "launched" not in launcher:
+        return {}
+    events = [("launched", launcher.get("launched")), ("plant_imported", plant.get("imported")),
+              ("plant_built", plant.get("built")), ("t0_published", plant.get("t0_published")),
+              ("verdict", plant.get("verdict")), ("result_written", plant.get("result")),
+              ("plant_exited", launcher.get("plant_exited")), ("all_exited", launcher.get("all_exited"))]
+    events = [(name, t) for name, t in events if t is not None]
+    spans = {f"{a}->{b}": round(tb - ta, 4) for (a, ta), (b, tb) in zip(events, events[1:])}
+    t0 = dict(events).get("t0_published")
+    if t0 is not None:
+        spans["start_up"] = round(t0 - launcher["launched"], 4)
+    if "verdict" in dict(events) and "all_exited" in launcher:
+        spans["shutdown"] = round(launcher["all_exited"] - dict(events)["verdict"], 4)
+    return spans
+
+
 def run_summary(run_dir: str, outcome: Outcome, nodes, wall: float, stop: Stop, args, argv) -> dict:
     summary = {"verdict": outcome.kind, "verdict_line": outcome.line, "exit_code": outcome.exit_code,
                "nodes": [n.name for n in nodes], "engine": args.engine, "single_process": args.single_process,
@@ -482,6 +506,7 @@ def run_summary(run_dir: str, outcome: Outcome, nodes, wall: float, stop: Stop, 
                "wall_time_s": wall, "signal": stop.signal,
                "children": {c.spec.name: c.code for c in stop.children},
                "argv": sys.argv[1:] if argv is None else argv, "plant": outcome.plant}
+    summary["timeline_s"] = start_up_timeline(stop.timeline, (outcome.plant or {}).get("wall_timeline") or {})
     csv_path = os.path.join(run_dir, "state.csv")
     if os.path.exists(csv_path):
         try:

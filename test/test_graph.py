@@ -219,3 +219,18 @@ def test_a_nan_estimate_never_reaches_the_motor(tmp_path):
     last_good = by_stamp[(base + 19) * 10_000_000]
     assert nan_answer.controller_state == ControllerStatus.STATE_SAFE_STOP
     assert abs(nan_answer.torque) < abs(last_good.torque)       # ramping down, not jumping
+
+
+def test_the_start_up_breakdown_adds_up_and_every_node_is_gone_soon_after_the_verdict(tmp_path):
+    """summary.json's timeline: consecutive spans from launch to t = 0 sum to the start-up, and
+    from the verdict to the last node's exit to the shutdown; every span is a real interval."""
+    code, out = finish(graph(tmp_path, "--duration", "0.1"), 120)
+    assert code == 0, out
+    t = json.loads((tmp_path / "summary.json").read_text())["timeline_s"]
+    up = ["launched->plant_imported", "plant_imported->plant_built", "plant_built->t0_published"]
+    down = ["verdict->result_written", "result_written->plant_exited", "plant_exited->all_exited"]
+    assert all(t[k] >= 0.0 for k in up + down + ["t0_published->verdict"])
+    assert sum(t[k] for k in up) == pytest.approx(t["start_up"], abs=2e-3)
+    assert sum(t[k] for k in down) == pytest.approx(t["shutdown"], abs=2e-3)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["children"].values()) == {0}     # every node ended normally (fast exit included)

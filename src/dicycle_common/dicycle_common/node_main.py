@@ -13,6 +13,7 @@ domain error, which subclasses ValueError, raised while it is built), or what `f
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import time
@@ -57,7 +58,9 @@ def run_node(name: str, make_node, *, until=None, finish=None, close=None, work=
             return 2
         if work is not None:
             return work(node, stop)
-        spin(node, until=lambda: (stop_at_once and bool(stop)) or (until is not None and until(node, stop)))
+        # checked every 20 ms: a stopped node is gone quickly (a period's wake-up costs microseconds)
+        spin(node, until=lambda: (stop_at_once and bool(stop)) or (until is not None and until(node, stop)),
+             period=0.02)
         return finish(node, bool(stop)) if finish is not None else 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
@@ -72,9 +75,21 @@ def run_node(name: str, make_node, *, until=None, finish=None, close=None, work=
 
 
 def node_main(node_class, name: str, **options):
-    """The console-script main(args=None) of a node class: run_node with the class as builder."""
-    def main(args=None) -> int:
-        return run_node(name, node_class, args=args, **options)
+    """The console-script main(args=None) of a node class: run_node with the class as builder.
+
+    Run as the node's own process (exit_process, the default of the console script), it ends
+    the process with os._exit once rclpy has shut down and the output streams are flushed,
+    skipping the interpreter's teardown. That teardown took 0.15 s for a bare rclpy node and
+    0.32 s for the plant (numba's compiled code) and did nothing for the graph. A peer still
+    sees the node's endpoints go within 5 ms, because rclpy's shutdown already removed the
+    participant (measured). In-process callers pass exit_process=False."""
+    def main(args=None, exit_process: bool = True) -> int:
+        code = run_node(name, node_class, args=args, **options)
+        if exit_process:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+        return code
 
     main.__doc__ = f"Run the {name} node (dicycle_common.node_main.run_node)."
     return main

@@ -32,6 +32,8 @@ from .simulation import SimulationError
 from dicycle_common.summary import StateCsvWriter
 from .verdict import Deadlines, RunRecord
 
+IMPORTED = time.monotonic()   # CLOCK_MONOTONIC is one clock for every process: the launcher's timeline uses it
+
 
 # Latencies count from t = 1 s: before it the estimator and the controller wait for their first
 # encoder sample (up to encoder_wait), which is start-up, not the loop's latency.
@@ -44,15 +46,17 @@ class PlantNode(Node):
         super().__init__("plant", **kwargs)
         values = declare_from_table(self, PARAMETERS, package_defaults("dicycle_plant", "plant.yaml"))
         self.cfg = PlantConfig.from_values(values)   # raises ParameterError naming the parameter
-        self.loop = PlantLoop(self.cfg)
         refuse_live_changes(self, "plant parameters {names} are fixed for a run; restart the plant to change them")
 
+        # endpoints first: DDS matches them with the other nodes while numba loads the simulator
+        # (0.5-0.7 s); no callback runs before the node spins
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self.state_pub = self.create_publisher(PlantState, "state", reliable)
         self.clock_pub = self.create_publisher(Clock, "/clock", reliable)
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.wheel_sub = self.create_subscription(WheelTorque, "wheel_torque", self._on_wheel_torque, reliable)
         self.create_subscription(RiderTorque, "rider_torque", self._on_rider_torque, reliable)
+        self.loop = PlantLoop(self.cfg)
 
         self.csv = StateCsvWriter(self.cfg.record_csv) if self.cfg.record_csv else None
         self.lockstep = self.cfg.mode == "lockstep"
@@ -78,6 +82,7 @@ class PlantNode(Node):
         self.create_timer(0.05, self._check_stall)
         self._tick_timer = None                 # realtime: created once the loop answered t = 0
         self.create_timer(1.0, self._publish_diagnostics)
+        self.timeline = {"imported": IMPORTED, "built": time.monotonic()}   # wall [monotonic s]
         self._start_when_matched()
         self.get_logger().info(
             f"plant: {self.cfg.model} model, rider {self.cfg.rider}, {self.cfg.terrain} ground, "
@@ -97,6 +102,7 @@ class PlantNode(Node):
             self._log_verdict()
 
     def _log_verdict(self) -> None:
+        self.timeline["verdict"] = time.monotonic()
         if self.verdict.kind != "balanced":
             self.get_logger().error(f"verdict: {self.verdict.line}")
 
@@ -216,6 +222,7 @@ class PlantNode(Node):
             self.started = True
             self._start_timer.cancel()
             self._wall_start = time.monotonic()
+            self.timeline["t0_published"] = self._wall_start
             self.get_logger().info(f"start gate open: {matched} readers of 'state' matched; publishing t = 0")
             self._publish_state()
         elif time.monotonic() - self._wall_start > self.cfg.start_timeout:
@@ -295,8 +302,10 @@ class PlantNode(Node):
 
     def result(self) -> dict:
         """Everything summary.json reports about the plant's run (SI units, times in ms where named)."""
-        return self.record.result(self.loop, self.cfg, self.failed, [x * 1e3 for x in self.latencies],
-                                  None if self.lockstep else self.deadlines.summary())
+        out = self.record.result(self.loop, self.cfg, self.failed, [x * 1e3 for x in self.latencies],
+                                 None if self.lockstep else self.deadlines.summary())
+        out["wall_timeline"] = dict(self.timeline, result=time.monotonic())
+        return out
 
     def write_result(self) -> None:
         if self.cfg.result_json:
