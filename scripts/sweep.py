@@ -140,9 +140,9 @@ def prepared(inputs: dict, version: str):
         doc, seed = experiment.graph_document(inputs["subject"], inputs["condition"], inputs["repeat"],
                                               inputs["duration"], base)
         return key, doc, seed, ""
-    except (ValueError, OSError) as err:
-        return key, None, experiment.seed_of(inputs["subject"], inputs["condition"], inputs["repeat"]) \
-            if inputs["condition"] in experiment.CONDITIONS else 0, str(err)
+    except (ValueError, OSError) as err:        # refused as graph.py refuses it: a row with the reason
+        seed = experiment.seed_of(inputs["subject"], inputs["condition"], inputs["repeat"])
+        return key, None, seed, str(err)
 
 
 def main(argv=None) -> int:

@@ -77,3 +77,16 @@ def test_a_batch_bag_is_read_by_the_analysis_as_a_graph_bag(tmp_path):
     entry = experiment.run("A", "forward_bump", 1, str(tmp_path), duration=2.0, engine="batch")
     topics = {m.topic for m in read_messages(tmp_path / entry["bag"])}
     assert LOOP_TOPICS <= topics
+
+
+def test_plot_run_draws_a_fresh_run_and_refuses_an_empty_folder(tmp_path):
+    import plot_run
+    entry = experiment.run("A", "forward_flat", 1, str(tmp_path), duration=1.0, engine="batch")
+    run_dir = tmp_path / "A_forward_flat_r1"
+    assert plot_run.main([str(run_dir)]) == 0
+    png = run_dir / "run.png"
+    assert png.stat().st_size > 20_000 and png.read_bytes()[:4] == b"\x89PNG"
+    assert entry["outcome"]["verdict"] == "balanced"
+    assert len(plot_run.from_bag(str(run_dir / "bag"))["t"]) == 101           # every period, drawn once
+    (tmp_path / "empty").mkdir()
+    assert plot_run.main([str(tmp_path / "empty")]) == 2

@@ -106,13 +106,13 @@ def runs(spec: dict) -> list:
     conditions = list(spec.get("conditions", ["forward_bump"]))
     repeats = [int(r) for r in spec.get("repeats", [1])]
     duration = spec.get("duration")
-    for p in points(spec):
-        for name in p:
-            if "." not in name:
-                raise SpecError(f"parameter {name!r} must be 'node.name' (e.g. controller.k1)")
+    settings = points(spec)
+    for name in settings[0] if settings else ():
+        if "." not in name:
+            raise SpecError(f"parameter {name!r} must be 'node.name' (e.g. controller.k1)")
     return [{"subject": s, "condition": c, "repeat": r, "duration": None if duration is None else float(duration),
              "set": p}
-            for s in subjects for c in conditions for r in repeats for p in points(spec)]
+            for s in subjects for c in conditions for r in repeats for p in settings]
 
 
 def run_key(inputs: dict, code_version: str) -> str:
