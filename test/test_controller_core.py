@@ -146,3 +146,32 @@ def test_bad_settings_are_refused_naming_the_parameter(change, words):
     for w in words:
         assert w in str(err.value)
     assert issubclass(RuleError, ValueError) and issubclass(GainError, ValueError)
+
+
+def test_the_energy_ledger_matches_the_plants_exact_work_of_the_held_torque():
+    """A closed-loop ride (rider accelerating to 1.5 m/s and back, the law on the true state):
+    the ledger's motor work against the plant's exact work of each held torque,
+    sum of tau_k-1 (delta phi - delta psi) over the periods."""
+    from dicycle_controller.ground_truth_run import SpeedRider
+    from dicycle_plant.model import FullModelParams
+    from dicycle_plant.params import rider_preset
+    from dicycle_plant.simulation import Simulator, initial_state
+    params = FullModelParams(rider=rider_preset("A"))
+    sim = Simulator(params, initial_state(params, pitch=0.03))
+    rider = SpeedRider(((0.0, 0.0), (2.0, 1.5), (5.0, 1.5), (7.0, 0.0)))
+    core = powered()
+    r, n = params.vehicle.wheel_radius, sim.steps_per(H)
+    exact = exact_regen = 0.0
+    for k in range(800):
+        o = sim.outputs()
+        cmd = core.command(k * H, o["pitch"], o["pitch_rate"], True, o["phi_dot"] * r, o["phi_dot"], True)
+        sim.advance(n, (cmd.torque, rider.torque(k * H, o), 0.0))
+        after = sim.outputs()
+        work = cmd.torque * ((after["phi"] - o["phi"]) - (after["pitch"] - o["pitch"]))
+        exact += work
+        exact_regen += max(0.0, -work)
+    o = sim.outputs()
+    core.command(800 * H, o["pitch"], o["pitch_rate"], True, o["phi_dot"] * r, o["phi_dot"], True)   # closes the last period
+    assert abs(exact) > 10.0 and exact_regen > 5.0               # a ride with real work both ways [J]
+    assert core.energy.motor == pytest.approx(exact, rel=1e-3)
+    assert core.energy.regenerated == pytest.approx(exact_regen, rel=1e-2)

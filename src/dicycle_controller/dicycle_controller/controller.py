@@ -53,10 +53,26 @@ class Command:
 
 @dataclass
 class EnergyLedger:
+    """Work of the held torques, period by period. Over [t_k-1, t_k] the motor holds the torque
+    commanded at t_k-1 (zero-order hold), so its work is tau_k-1 times the integral of the
+    relative rate phi_dot - theta_dot, taken by the trapezoid rule from the rates at both ends
+    (within 0.1 % of the plant's exact tau (delta phi - delta psi): test_controller_core.py)."""
+
     motor: float = 0.0           # net energy the motor delivered [J]
-    regenerated: float = 0.0     # energy returned by the motor (negative power) [J]
+    regenerated: float = 0.0     # energy returned by the motor (negative work) [J]
     pedal: float = 0.0           # energy the rider's pedals delivered [J]
     invalid_speed: int = 0       # instants with a non-finite wheel speed (taken as 0)
+    _held: tuple = (0.0, 0.0, 0.0)   # (motor torque, pedal torque [N·m], relative rate [rad/s]) at t_k-1
+
+    def account(self, dt: float, motor_torque: float, pedal_torque: float, relative_rate: float) -> None:
+        """Close the period ending now (dt [s]) and hold this instant's torques for the next."""
+        held_motor, held_pedal, held_rate = self._held
+        mean_rate = 0.5 * (held_rate + relative_rate)
+        motor = held_motor * mean_rate * dt
+        self.motor += motor
+        self.regenerated += max(0.0, -motor)
+        self.pedal += held_pedal * mean_rate * dt
+        self._held = (motor_torque, pedal_torque, relative_rate)
 
 
 class BalanceController:
@@ -123,10 +139,9 @@ class BalanceController:
         if not math.isfinite(self.torque):      # defensive: nothing non-finite reaches the motor
             self.torque = 0.0
         relative_rate = phi_dot - (theta_rate if valid else 0.0)
+        pedal = pedal_torque if math.isfinite(pedal_torque) else 0.0
         motor_power = self.torque * relative_rate
-        pedal_power = pedal_torque * relative_rate if math.isfinite(pedal_torque) else 0.0
-        self.energy.motor += motor_power * dt
-        self.energy.regenerated += max(0.0, -motor_power) * dt
-        self.energy.pedal += pedal_power * dt
+        pedal_power = pedal * relative_rate
+        self.energy.account(dt, self.torque, pedal, relative_rate)
         return Command(self.torque, self.torque / s.gains.torque_constant, state, self.supervisor.name,
                        self.supervisor.reason, motor_power, pedal_power)
