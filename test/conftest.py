@@ -11,6 +11,10 @@ from network import network_env  # noqa: E402
 _env = network_env("local")
 os.environ.clear()
 os.environ.update(_env)
-# Each pytest process gets its own domain (1-100 keeps Fast DDS ports in the Linux-safe range).
-os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 100)
+# Each pytest process gets a domain (1-100 keeps Fast DDS ports in the Linux-safe range) that no
+# parallel suite and no live ROS participant uses (test/domains.py).
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from domains import pick  # noqa: E402
+
+os.environ["ROS_DOMAIN_ID"] = str(pick())
 SHARED = os.path.join(os.path.dirname(ROOT), "shared")
