@@ -7,7 +7,7 @@ leaves every run bit-identical.
 Per bag and per loop topic: the number of messages and a SHA-256 over their decoded fields
 (repr, exact for floats) in (header stamp, fields) order, so the arrival order does not count;
 the serialized bytes are not compared because CDR padding bytes are left uninitialised. Excluded: /diagnostics
-and the verdict topics (they carry wall times); the WheelTorque token (drawn afresh per run)
+(wall times); the WheelTorque token (drawn afresh per run)
 and the ControllerStatus estimate_age (wall time) are zeroed. --compare exits 1 when any bag or topic differs.
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ from pathlib import Path
 from dicycle_analysis.bags import header_stamp_ns, message_class, read_messages
 from rclpy.serialization import deserialize_message
 
-SKIP = {"/diagnostics", "/verdict", "/run_verdict"}
+SKIP = {"/diagnostics"}
 # fields that differ between identical runs: drawn per run, or wall time
 UNREPEATABLE = {"dicycle_msgs/msg/WheelTorque": ("token",),
                 "dicycle_msgs/msg/ControllerStatus": ("estimate_age",)}

@@ -36,6 +36,7 @@ import yaml
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import experiment  # noqa: E402
 import graph  # noqa: E402
+from dicycle_batch.sweep import BASE_COLUMNS, SpecError, run_key, run_row, runs  # noqa: E402
 
 PENDING = "_pending.jsonl"   # "_": pyarrow skips it when it reads the directory
 
@@ -44,7 +45,6 @@ def schema_for(rows_or_axes):
     """The results schema: the base columns and one column per swept parameter (float64 for
     numbers, string otherwise)."""
     import pyarrow as pa
-    from dicycle_batch.sweep import BASE_COLUMNS
     fields = [pa.field(name, getattr(pa, kind)()) for name, kind in BASE_COLUMNS]
     for name, sample in rows_or_axes.items():
         numeric = isinstance(sample, (int, float)) and not isinstance(sample, bool)
@@ -130,7 +130,6 @@ def client_for(args):
 
 def prepared(inputs: dict, version: str):
     """(key, document or None, seed, error) of one run, built here as graph.py builds it."""
-    from dicycle_batch.sweep import run_key
     key = run_key(inputs, version)
     base = {}
     for name, value in inputs["set"].items():
@@ -155,7 +154,6 @@ def main(argv=None) -> int:
     ap.add_argument("--window", type=int, default=8, help="runs in flight per worker")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    from dicycle_batch.sweep import SpecError, run_row, runs
     try:
         with open(args.spec, encoding="utf-8") as fh:
             spec = yaml.safe_load(fh)
@@ -166,7 +164,6 @@ def main(argv=None) -> int:
     version = graph.code_version()
     axes = inputs[0]["set"] if inputs else {}
     results = Results(Path(args.out), axes, args.flush_rows)
-    from dicycle_batch.sweep import run_key
     todo = [i for i in inputs if run_key(i, version) not in results.done]
     print(f"[sweep] {len(inputs)} runs in {args.spec}, {len(inputs) - len(todo)} already in {args.out}, "
           f"{len(todo)} to run; code {version}", flush=True)

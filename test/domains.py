@@ -56,7 +56,7 @@ def busy_domains(candidates, probe_s: float | None = None, first: bool = False) 
                 names = [n for n in node.get_node_names() if n != "dicycle_domain_probe"]
                 if names:
                     seen[d] = names
-            time.sleep(0.05)
+            time.sleep(0.05)      # the poll of a bounded listen: absence is seen only when it ends
         return seen
     finally:
         for _d, ctx, node in probes:

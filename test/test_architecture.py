@@ -23,7 +23,7 @@ PURE = {
     "dicycle_controller": ("law", "supervisor", "controller", "scripted", "profiles", "controller_config",
                            "ground_truth_run", "messages"),
     "dicycle_analysis": ("bags", "spectrum", "resonance", "closed_loop", "pipeline", "report", "figures"),
-    "dicycle_batch": ("engine", "sweep"),
+    "dicycle_batch": ("engine", "sweep"),            # bag.py: rclpy serialisation (ROS)
 }
 NODES = {
     "dicycle_plant": ("plant_node",),
@@ -42,9 +42,9 @@ def modules_of(package):
 
 
 def test_every_module_is_either_pure_or_a_node_or_named_glue():
-    glue = {"ros_params", "executors", "node_main", "output_gate"}
+    glue = {"dicycle_common": {"ros_params", "executors", "node_main", "output_gate"}, "dicycle_batch": {"bag"}}
     for package in PURE:
-        listed = set(PURE[package]) | set(NODES.get(package, ())) | (glue if package == "dicycle_common" else set())
+        listed = set(PURE[package]) | set(NODES.get(package, ())) | glue.get(package, set())
         assert set(modules_of(package)) == listed, package
 
 
@@ -106,3 +106,16 @@ def test_no_import_runs_back_up_the_package_graph(package):
             root = module.split(".")[0]
             assert not root.startswith("dicycle_") or root == package or root in LAYERS[package], \
                 f"{path.name} imports {module}"
+
+
+def test_a_batch_run_without_a_bag_loads_no_rclpy():
+    """The engine's loop is the pure cores alone: rclpy comes in only to serialise a bag."""
+    code = ("import json, sys; sys.path.insert(0, 'scripts'); import experiment\n"
+            "from dicycle_batch.engine import run\n"
+            "doc, _ = experiment.graph_document('A', 'forward_flat', 1, duration=0.5)\n"
+            "doc.pop('recorder', None)\n"
+            "verdict = run(doc)['verdict']\n"
+            "print(json.dumps([verdict, sorted(k for k in sys.modules if k.split('.')[0] == 'rclpy')]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True,
+                         cwd=ROOT)
+    assert json.loads(out.stdout) == ["balanced", []]

@@ -137,7 +137,7 @@ def test_a_killed_sweep_resumes_losing_and_repeating_nothing(tmp_path):
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
     deadline = time.monotonic() + 240
     while len(recorded_keys(out)) < 5 and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.2)
+        time.sleep(0.05)      # polls the files the sweep writes, bounded by the deadline
     os.killpg(proc.pid, signal.SIGKILL)           # the driver and its workers, mid-sweep
     proc.wait(timeout=30)
     before = recorded_keys(out)
