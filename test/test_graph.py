@@ -37,6 +37,12 @@ def rows(run_dir):
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
 
 
+# A Watcher reads state, wheel_torque and controller_status from outside the graph: the plant
+# then waits for its state reader before t = 0 (2 IMUs + it), and the controller for its readers
+# of both outputs, so that a short run cannot end before the watcher is matched.
+WATCHED = ("-p", "plant.start_subscribers:=3", "-p", "controller.wait_readers:=wheel_torque:2,controller_status:1")
+
+
 class Watcher(Node):
     def __init__(self):
         super().__init__("graph_watcher")
@@ -85,7 +91,7 @@ def test_lockstep_is_deterministic_and_single_process_gives_the_same_run(tmp_pat
 def test_pushback_engages_above_the_speed_limit(tmp_path):
     node = Watcher()
     try:
-        proc = graph(tmp_path, "--duration", "4", "-p", "plant.initial_speed:=1.5", "-p", "plant.initial_pitch:=0.0",
+        proc = graph(tmp_path, "--duration", "4", *WATCHED, "-p", "plant.initial_speed:=1.5", "-p", "plant.initial_pitch:=0.0",
                      "-p", "controller.speed_limit:=1.0", "-p", "controller.pushback_gain:=80.0")
         assert spin_until(node, lambda: proc.poll() is not None, timeout=120.0)
         code, out = finish(proc, 10)
@@ -166,7 +172,7 @@ def test_a_stale_estimate_reaches_the_safe_state_within_the_bound_and_the_torque
 def test_power_up_is_refused_outside_the_start_limit(tmp_path):
     node = Watcher()
     try:
-        proc = graph(tmp_path, "--duration", "1", "-p", "plant.initial_pitch:=0.3")
+        proc = graph(tmp_path, "--duration", "1", *WATCHED, "-p", "plant.initial_pitch:=0.3")
         assert spin_until(node, lambda: proc.poll() is not None, timeout=120.0)
         code, out = finish(proc, 10)
         drain(node, lambda: len(node.status) + len(node.torques) + len(node.states))
