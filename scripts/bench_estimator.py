@@ -1,13 +1,20 @@
 """Tilt-estimator benchmark: this package's filters against imufusion and ahrs on the same rides.
 
 Each ride is simulated once (full model, subject A, balance law on ground truth, a rider who
-leans to follow a speed schedule), sampled once by the simulated frame IMU and encoder, and
-then fed to every filter. Prints RMS and max tilt error after a 0.5 s start-up, and the time
-per update. Not a test: numbers depend on the machine's load.
+leans to follow a speed schedule), sampled once by the simulated frame IMU and encoder at
+100 Hz and at 10 Hz, and then fed to every filter. Prints RMS and max tilt error after a 0.5 s
+start-up and the time per update. The "knock" ride is the flat ride with a gyro bias of
+-0.0145 rad/s and, at 12 s, a 0.1 s burst the gyro integrates into +7.6 deg that never
+happened while the accelerometer is shaken (0.8 g rms per axis); its "recovery" is the time
+after the burst until the filter's tilt stays within 0.5 deg of its own tilt on the same ride
+without the knock. The last lines say whether the goals hold (issue 13: the IMU-only Kalman
+lowest RMS of all IMU-only filters on every ride, recovery <= 2 s); ``--seeds N`` repeats the
+comparison over sensor seeds 1..N. Not a test: the time per update depends on the load.
 """
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import time
 
@@ -31,23 +38,47 @@ RIDES = {   # name: (terrain, speed schedule [s, m/s], duration [s])
     "flat": ("flat", ((0, 0), (3, 1.5), (30, 1.5)), 20.0),
     "bump": ("bump", ((0, 0), (1, 1.0), (30, 1.0)), 20.0),
     "rapid stop": ("flat", ((0, 0), (4, 3.0), (6, 3.0), (6.5, 0.0), (30, 0.0)), 20.0),
+    "knock": ("flat", ((0, 0), (3, 1.5), (30, 1.5)), 20.0),
 }
-WARMUP = 50
+RATES = (100.0, 10.0)   # [Hz]; the ride is simulated at 100 Hz and sampled at each
+WARMUP = 0.5            # [s]
 MOUNT = Mount("frame", 0.30)
+KNOCK_AT, KNOCK_S, KNOCK_DEG, KNOCK_BIAS, TOLERANCE = 12.0, 0.1, 7.6, -0.0145, 0.5
 
 
-def ride(name, seed):
+@functools.lru_cache(maxsize=None)
+def records(name):
     terrain, schedule, duration = RIDES[name]
     p = FullModelParams(rider=rider_preset("A"), terrain=make_terrain(terrain))
-    records = ground_truth_run(p, initial_state(p), duration, rider=SpeedRider(schedule))
-    cfg = ImuConfig(seed=seed)
+    return p.vehicle.wheel_radius, ground_truth_run(p, initial_state(p), duration, rider=SpeedRider(schedule))
+
+
+def ride(name, seed, rate=100.0, knock=None):
+    """(ImuConfig, rows of (stamp ns, accel, gyro, axle speed, true tilt)); the knock ride with
+    knock=False gives the same samples without the burst."""
+    radius, recs = records(name)
+    cfg = ImuConfig(seed=seed, rate=rate)
     imu, enc = SimulatedImu(cfg), SimulatedEncoder(WheelEncoder(), cfg.period)
+    knock = name == "knock" if knock is None else knock
+    rng = np.random.default_rng(seed)
     rows = []
-    for r in records:
-        beta, rate, f = body_kinematics(r, MOUNT)
-        a, w = imu.sample(f, rate)
-        rows.append((int(round(r["t"] * 1e9)), a, w, enc.sample(r["phi"])[1] * p.vehicle.wheel_radius, beta))
+    for r in recs[::int(round(100.0 / rate))]:
+        beta, w_true, f = body_kinematics(r, MOUNT)
+        a, w = imu.sample(f, w_true)
+        if name == "knock":
+            w += KNOCK_BIAS
+            if knock and KNOCK_AT <= r["t"] < KNOCK_AT + KNOCK_S - 1e-9:
+                a, w = a + rng.normal(0.0, 0.8 * GRAVITY, 3), w + math.radians(KNOCK_DEG) / KNOCK_S
+        rows.append((int(round(r["t"] * 1e9)), a, w, enc.sample(r["phi"])[1] * radius, beta))
     return cfg, rows
+
+
+def recovery(est, clean, rows):
+    """Seconds after the burst until est stays within TOLERANCE of the knock-free estimate."""
+    t = np.array([r[0] for r in rows]) / 1e9
+    end = KNOCK_AT + KNOCK_S
+    off = np.flatnonzero((t >= end - 1e-9) & (np.abs(np.degrees(est - clean)) > TOLERANCE))
+    return 0.0 if off.size == 0 else t[off[-1]] - end
 
 
 def ours(make):
@@ -111,23 +142,73 @@ FILTERS = {
 }
 
 
+IMU_ONLY = [label for label in FILTERS if label != "kalman + encoder (this)"]
+OURS = "kalman, IMU only (this)"
+
+
+def errors(run, cfg, rows):
+    t0 = time.perf_counter()
+    est = np.array(run(cfg, rows))
+    us = (time.perf_counter() - t0) / len(rows) * 1e6
+    e = np.degrees(est - np.array([r[4] for r in rows]))[int(WARMUP * cfg.rate):]
+    return est, float(np.sqrt(np.mean(e * e))), float(np.abs(e).max()), us
+
+
+def compare(seed, verbose):
+    """{(ride, rate): {filter: (rms, recovery or None)}}, printing the table when verbose."""
+    out = {}
+    for rate in RATES:
+        for name in RIDES:
+            cfg, rows = ride(name, seed, rate)
+            clean = ride(name, seed, rate, knock=False)[1] if name == "knock" else None
+            label = f"{name} {rate:.0f} Hz"
+            if verbose:
+                e = np.degrees(np.array([math.atan2(-r[1][0], r[1][2]) - r[4] for r in rows]))[int(WARMUP * rate):]
+                print(f"{label:<17} {'(accelerometer tilt alone)':<26} {np.sqrt(np.mean(e * e)):9.3f} {np.abs(e).max():9.3f}")
+            cell = out[(name, rate)] = {}
+            for filt, run in FILTERS.items():
+                est, rms, mx, us = errors(run, cfg, rows)
+                rec = recovery(est, np.array(run(cfg, clean)), rows) if clean else None
+                cell[filt] = (rms, rec)
+                if verbose:
+                    print(f"{label:<17} {filt:<26} {rms:9.3f} {mx:9.3f} {us:9.1f} "
+                          f"{'' if rec is None else f'{rec:9.2f}'}")
+    return out
+
+
+def goals(out):
+    """(lowest RMS on every ride, recovery <= 2 s on every knock ride), with the misses."""
+    misses = []
+    for (name, rate), cell in out.items():
+        best = min(IMU_ONLY, key=lambda f: cell[f][0])
+        if best != OURS:
+            misses.append(f"{name} {rate:.0f} Hz: {best} {cell[best][0]:.3f} < {cell[OURS][0]:.3f}")
+        rec = cell[OURS][1]
+        if rec is not None and rec > 2.0:
+            misses.append(f"{name} {rate:.0f} Hz: recovery {rec:.2f} s > 2 s")
+    return misses
+
+
 def main():
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--seed", type=int, default=1)
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seed", type=int, default=1, help="sensor noise seed of the table")
+    parser.add_argument("--seeds", type=int, default=0, help="also compare over seeds 1..N (RMS only)")
     args = parser.parse_args()
-    print(f"{'ride':<11} {'filter':<26} {'RMS [deg]':>9} {'max [deg]':>9} {'us/update':>9}")
-    for name in RIDES:
-        cfg, rows = ride(name, args.seed)
-        truth = np.array([r[4] for r in rows])
-        accel_only = np.array([math.atan2(-r[1][0], r[1][2]) for r in rows])
-        e = np.degrees(accel_only - truth)[WARMUP:]
-        print(f"{name:<11} {'(accelerometer tilt alone)':<26} {np.sqrt(np.mean(e * e)):9.3f} {np.abs(e).max():9.3f}")
-        for label, run in FILTERS.items():
-            t0 = time.perf_counter()
-            est = np.array(run(cfg, rows))
-            us = (time.perf_counter() - t0) / len(rows) * 1e6
-            e = np.degrees(est - truth)[WARMUP:]
-            print(f"{name:<11} {label:<26} {np.sqrt(np.mean(e * e)):9.3f} {np.abs(e).max():9.3f} {us:9.1f}")
+    print(f"{'ride':<17} {'filter':<26} {'RMS [deg]':>9} {'max [deg]':>9} {'us/update':>9} {'recovery [s]':>12}")
+    misses = goals(compare(args.seed, True))
+    print(f"goal (seed {args.seed}): IMU-only Kalman lowest RMS of the IMU-only filters on every ride and "
+          f"recovery <= 2 s: {'met' if not misses else 'missed'}")
+    for m in misses:
+        print(f"  missed: {m}")
+    if args.seeds:
+        cells = wins = 0
+        for seed in range(1, args.seeds + 1):
+            out = compare(seed, False)
+            for (name, rate), cell in out.items():
+                cells += 1
+                wins += min(IMU_ONLY, key=lambda f: cell[f][0]) == OURS
+        print(f"seeds 1..{args.seeds}: the IMU-only Kalman has the lowest RMS in {wins} of {cells} "
+              f"(seed, ride, rate) cells")
 
 
 if __name__ == "__main__":

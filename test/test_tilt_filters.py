@@ -10,7 +10,8 @@ from scipy.stats import chi2
 from dicycle_controller.ground_truth_run import SpeedRider, ground_truth_run
 from dicycle_estimator.complementary import ComplementaryFilter, ComplementaryGains
 from dicycle_estimator.imu import ImuConfig, SimulatedEncoder, SimulatedImu
-from dicycle_estimator.kalman import Gates, Odometry, TiltKalman, noise_from_imu
+from dicycle_estimator.kalman import (GATE_RECOVERY, Gates, Odometry, TiltKalman, VehicleAcceleration,
+                                      noise_for_rate, noise_from_imu)
 from dicycle_estimator.mount import Mount, body_kinematics
 from dicycle_estimator.sensors import Adc, SensorError, WheelEncoder
 from dicycle_estimator.tracker import NS, AxisMap, TiltTracker
@@ -89,14 +90,16 @@ def imu_run(records, seed, mount=Mount("frame", 0.3), **overrides):
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_kalman_is_consistent_nis_within_chi2_band(rides, seed):
-    """Sensor-model R only (no adaptation): the mean NIS of a quietly balancing ride is chi2-consistent.
+    """Sensor-model R only (no adaptation, no acceleration state): the mean NIS of a quietly balancing ride is chi2-consistent.
 
     With an ideal ADC: the default 12-bit converter's step (2.4 mg) exceeds the accelerometer
     noise (0.9 mg rms), so its rounding error is not the white noise any Kalman filter assumes
     (docs/sensors.md gives the NIS measured with it).
     """
     cfg, samples, _, _ = imu_run(rides["quiet"], seed, adc=Adc(bits=0))
-    filt = TiltKalman(noise_from_imu(cfg), Gates(adaptive_window=0.0, nis_gate=1e6))
+    # the sensor model alone: the IMU-only filter's acceleration state would add the variance
+    # of an accelerating vehicle to every innovation, which a quiet ride does not have
+    filt = TiltKalman(noise_from_imu(cfg), Gates(adaptive_window=0.0, nis_gate=1e6), acceleration=None)
     est = feed(TiltTracker(filt), samples)[300:]
     nis = np.array([e.nis for e in est])
     n = len(nis)
@@ -111,13 +114,18 @@ def test_kalman_is_consistent_nis_within_chi2_band(rides, seed):
 def test_gating_engages_under_hard_braking_and_aiding_fixes_acceleration(rides):
     cfg, samples, truth, speeds = imu_run(rides["stop"], 7)
     accel_err = np.array([math.atan2(-a[0], a[2]) for _, a, _ in samples]) - truth
-    plain = TiltTracker(TiltKalman(noise_from_imu(cfg)))
-    est = feed(plain, samples)
-    err = np.array([e.theta for e in est]) - truth
-    assert plain.counters.gated > 0
+    # the sensor-model filter (no acceleration state) can only gate the braking out
+    gating = TiltTracker(TiltKalman(noise_from_imu(cfg), acceleration=None))
+    est = feed(gating, samples)
+    err_gating = np.array([e.theta for e in est]) - truth
+    assert gating.counters.gated > 0
     gated = [e for e in est if not e.update_used and e.gate_reason in ("norm", "nis")]
     assert gated and all(e.nis > 9.0 or e.norm_error > 1.0 for e in gated)
-    assert np.sqrt(np.mean(err ** 2)) < np.sqrt(np.mean(accel_err ** 2))
+    assert np.sqrt(np.mean(err_gating ** 2)) < np.sqrt(np.mean(accel_err ** 2))
+    # the IMU-only filter's acceleration state explains it instead (measured 2.10 against 2.84 deg)
+    plain = TiltTracker(TiltKalman(noise_from_imu(cfg)))
+    err = np.array([e.theta for e in feed(plain, samples)]) - truth
+    assert np.sqrt(np.mean(err ** 2)) < 0.8 * np.sqrt(np.mean(err_gating ** 2))
     enc = WheelEncoder()
     aided = TiltTracker(TiltKalman(noise_from_imu(cfg),
                                    odometry=Odometry(enc.speed_variance(cfg.period) * 0.2413 ** 2)))
@@ -249,3 +257,121 @@ def test_cached_transition_matrices_follow_a_changing_sample_period():
         assert_allclose(kalman.kf.x, reference.x, rtol=1e-14, atol=0)
         assert_allclose(kalman.kf.P, reference.P, rtol=1e-14, atol=0)
     assert kalman.kf.F[0, 1] == -0.01
+
+
+def knocked_ride(records, rate, seed, knock_at=12.0, knock_deg=7.6, knock_s=0.1, bias=-0.0145):
+    """A flat ride sampled at `rate`, plus a constant gyro bias, and a knock: for `knock_s` the
+    gyro reads a burst that integrates to `knock_deg` of rotation that never happened, while
+    the accelerometer is shaken by 0.8 g rms per axis."""
+    step = int(round(100.0 / rate))
+    cfg = ImuConfig(seed=seed, rate=rate)
+    imu = SimulatedImu(cfg)
+    rng = np.random.default_rng(seed)
+    clean, knocked, truth = [], [], []
+    for r in records[::step]:
+        beta, w_true, f = body_kinematics(r, Mount("frame", 0.3))
+        a, w = imu.sample(f, w_true)
+        ns = int(round(r["t"] * 1e9))
+        clean.append((ns, a, (0.0, w + bias, 0.0)))
+        if knock_at <= r["t"] < knock_at + knock_s - 1e-9:
+            a = a + rng.normal(0.0, 0.8 * GRAVITY, 3)
+            w = w + math.radians(knock_deg) / knock_s
+        knocked.append((ns, a, (0.0, w + bias, 0.0)))
+        truth.append(beta)
+    return cfg, clean, knocked, np.array(truth)
+
+
+@pytest.fixture(scope="module")
+def cruise():
+    p = FullModelParams(rider=rider_preset("A"))
+    return ground_truth_run(p, initial_state(p), 20.0, rider=SpeedRider(((0, 0), (3, 1.5), (30, 1.5))))
+
+
+@pytest.mark.parametrize("rate", [10.0, 100.0])
+@pytest.mark.parametrize("seed", [1, 5])
+def test_kalman_recovers_from_a_knock_within_2_s_and_keeps_its_bias(cruise, rate, seed):
+    cfg, clean, knocked, truth = knocked_ride(cruise, rate, seed)
+    t = np.array([ns for ns, _, _ in clean]) / NS
+    runs = {}
+    for name, samples in (("clean", clean), ("knocked", knocked)):
+        filt = TiltKalman(noise_from_imu(cfg))
+        est = feed(TiltTracker(filt), samples)
+        runs[name] = (np.array([e.theta for e in est]), np.array([e.gyro_bias for e in est]), filt.knocks)
+    theta, bias, knocks = runs["knocked"]
+    assert knocks >= 1 and runs["clean"][2] == 0
+    before = np.searchsorted(t, 12.0) - 1
+    after = t >= 12.1 + 2.0
+    err = np.abs(np.degrees(theta - truth))
+    # 2 s after the burst, the tilt is as good as without the knock, and stays so
+    assert err[after].max() < max(0.5, 1.5 * np.abs(np.degrees(runs["clean"][0] - truth))[after].max())
+    assert np.abs(np.degrees(theta - runs["clean"][0]))[after].max() < 0.5
+    # the bias: within 20 % of its pre-knock value while recovering, and at all times after
+    # within 20 % of it from where the same filter without the knock is (which may still be
+    # converging to the true bias)
+    recovering = (t > 12.0) & (t < 14.1)
+    assert np.abs(bias[recovering] - bias[before]).max() < 0.2 * abs(bias[before])
+    assert np.abs(bias[t > 12.0] - runs["clean"][1][t > 12.0]).max() < 0.2 * abs(bias[before])
+
+
+def test_without_the_knock_check_the_same_knock_drags_tilt_and_bias(cruise):
+    """The knock test's knock is one the filter could not shrug off without the check."""
+    cfg, clean, knocked, truth = knocked_ride(cruise, 100.0, 1)
+    filt = TiltKalman(noise_from_imu(cfg), Gates(knock_angular_accel=0.0))
+    est = feed(TiltTracker(filt), knocked)
+    t = np.array([ns for ns, _, _ in knocked]) / NS
+    err = np.abs(np.degrees(np.array([e.theta for e in est]) - truth))
+    assert err[(t > 12.1) & (t < 14.1)].max() > 3.0
+
+
+@pytest.mark.parametrize("acceleration", [VehicleAcceleration(), None], ids=["imu-only", "sensor-model"])
+@pytest.mark.parametrize("window", [0.0, 0.05, 0.5, 2.0, 30.0])
+@pytest.mark.parametrize("rate", [10.0, 100.0])
+def test_kalman_never_diverges_whatever_the_adaptive_window(cruise, window, rate, acceleration):
+    """A knock the check does not see (knock_angular_accel 0), a 100 Hz noise model on 10 Hz
+    samples, and a tight NIS gate: the tilt stays within a few degrees of the truth for every
+    adaptive window, comes back after the knock, and no NIS-gated stretch outlasts GATE_RECOVERY."""
+    cfg, _, knocked, truth = knocked_ride(cruise, rate, 3, knock_deg=20.0)
+    filt = TiltKalman(noise_from_imu(ImuConfig(seed=3)),
+                      Gates(nis_gate=1.0, adaptive_window=window, knock_angular_accel=0.0), acceleration=acceleration)
+    tracker = TiltTracker(filt)
+    est = feed(tracker, knocked)
+    err = np.abs(np.degrees(np.array([e.theta for e in est]) - truth))
+    t = np.array([ns for ns, _, _ in knocked]) / NS
+    assert np.all(np.isfinite(err)) and err[(t > 1.0) & (t < 12.0)].max() < 5.0
+    # back within 2 s of the 20 deg knock, never far again (measured: below 2.6 deg 2 s after,
+    # the worst a 30 s window at 10 Hz; with the knock check on, the recovery test asks 0.5 deg)
+    assert err[t > 12.1 + 2.0].max() < 5.0
+    gated = np.array([e.gate_reason == "nis" for e in est])
+    runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], gated.astype(int), [0]]))))[::2]
+    assert runs.size == 0 or runs.max() * cfg.period <= GATE_RECOVERY + 2 * cfg.period
+
+
+def test_gate_recovery_reopens_a_gate_that_a_wrong_state_keeps_shut():
+    """A tilt 15 deg off (a start against a wrong prior) with a tight gate and no adaptation:
+    updates are NIS-gated for at most GATE_RECOVERY, then the accelerometer is taken."""
+    cfg = ImuConfig(seed=2)
+    _, samples = static_samples(cfg, 10.0, tilt=math.radians(2.0))
+    filt = TiltKalman(noise_from_imu(cfg), Gates(adaptive_window=0.0, nis_gate=4.0), acceleration=None)
+    tracker = TiltTracker(filt)
+    feed(tracker, samples[:100])
+    filt.kf.x[0, 0] += math.radians(15.0)
+    filt.kf.P[0, 0] = 1e-8
+    est = feed(tracker, samples[100:])
+    used = [i for i, e in enumerate(est) if e.update_used]
+    assert used and used[0] * cfg.period <= GATE_RECOVERY + 2 * cfg.period
+    assert abs(math.degrees(est[-1].theta) - 2.0) < 0.5
+
+
+def test_noise_follows_the_samples_rate_when_it_is_not_the_configured_one():
+    cfg10 = ImuConfig(seed=4, rate=10.0)
+    _, samples = static_samples(cfg10, 20.0)
+    samples = [(k * 100_000_000, a, w) for k, (_, a, w) in enumerate(samples)]     # stamped at 10 Hz
+    configured = ImuConfig(seed=4)                                                  # 100 Hz
+    filt = TiltKalman(noise_from_imu(configured), noise_for_period=noise_for_rate(configured))
+    feed(TiltTracker(filt), samples)
+    assert filt.rate_mismatch is not None
+    assert filt.rate_mismatch[0] == pytest.approx(0.01) and filt.rate_mismatch[1] == pytest.approx(0.1, rel=0.05)
+    assert filt.noise.gyro_psd == pytest.approx(noise_from_imu(cfg10).gyro_psd, rel=0.05)
+    fixed = TiltKalman(noise_from_imu(configured))
+    feed(TiltTracker(fixed), samples)
+    assert fixed.rate_mismatch is None and fixed.noise.gyro_psd != pytest.approx(filt.noise.gyro_psd, rel=0.05)

@@ -8,6 +8,9 @@
     norm_gate: 1.0                 # ||a| - g| beyond this skips the accelerometer update [m/s^2]
     nis_gate: 9.0                  # NIS beyond this skips it (chi2 1 dof, 3 sigma) [-]
     adaptive_window: 2.0           # adaptive R time constant, 0 = sensor-model R only [s]
+    knock_angular_accel: 10.0      # a gyro step beyond this x period (+ 5 rms steps) is a knock, 0 = off [rad/s^2]
+    vehicle_accel_std: 1.0         # IMU-only Kalman: vehicle forward acceleration, stationary std [m/s^2]
+    vehicle_accel_tau: 1.0         # IMU-only Kalman: its correlation time [s]
     complementary_tau: 1.0         # [s]
     complementary_tau_i: 4.0       # [s]
     use_encoder: true              # aid with wheel_encoder when it is published

@@ -12,7 +12,7 @@ from dicycle_common.output_gate import parse_wait_readers
 
 from .complementary import ComplementaryFilter, ComplementaryGains
 from .imu import ImuConfig
-from .kalman import Gates, Odometry, TiltKalman, noise_from_imu
+from .kalman import Gates, Odometry, TiltKalman, VehicleAcceleration, noise_for_rate, noise_from_imu
 from .mount import Mount
 from .sensors import Adc, Adxl335, Lisy300al, SensorError, WheelEncoder
 from .tracker import AxisMap
@@ -62,6 +62,11 @@ ESTIMATOR_PARAMETERS = {
     "norm_gate": (float, "m/s^2", "skip the accelerometer update when ||a| - g| exceeds this", 0.001, 100.0),
     "nis_gate": (float, "-", "skip the accelerometer update when its NIS exceeds this", 0.1, 1e6),
     "adaptive_window": (float, "s", "time constant of the adaptive R, 0 = sensor-model R only", 0.0, 3600.0),
+    "knock_angular_accel": (float, "rad/s^2", "a gyro step beyond this times the sample period (plus 5 rms steps) "
+                            "is a knock: integrated as the last plausible rate, 0 = no knock check", 0.0, 1e6),
+    "vehicle_accel_std": (float, "m/s^2", "IMU-only Kalman: stationary std of the vehicle's forward acceleration "
+                          "(its Ornstein-Uhlenbeck state)", 0.001, 100.0),
+    "vehicle_accel_tau": (float, "s", "IMU-only Kalman: correlation time of that acceleration", 0.01, 100.0),
     "complementary_tau": (float, "s", "complementary crossover time constant", 0.001, 3600.0),
     "complementary_tau_i": (float, "s", "complementary bias integral time constant, 0 = none", 0.0, 3600.0),
     "use_encoder": (bool, "", "aid the Kalman filter with wheel_encoder when it is published", None, None),
@@ -128,6 +133,7 @@ class EstimatorConfig:
     wheel_radius: float
     encoder_wait: float
     lever_arm: float
+    acceleration: VehicleAcceleration
 
     @classmethod
     def from_values(cls, v: dict) -> "EstimatorConfig":
@@ -138,11 +144,12 @@ class EstimatorConfig:
                     if v["use_encoder"] else None)
         return cls(filter=_choice(v, "filter"), imu=imu,
                    axes=AxisMap(v["forward_axis"], v["up_axis"]), max_gap=v["max_gap"],
-                   gates=Gates(v["norm_gate"], v["nis_gate"], v["adaptive_window"]),
+                   gates=Gates(v["norm_gate"], v["nis_gate"], v["adaptive_window"], v["knock_angular_accel"]),
                    complementary=ComplementaryGains(v["complementary_tau"], v["complementary_tau_i"],
                                                     v["norm_gate"]),
                    odometry=odometry, wheel_radius=r, encoder_wait=v["encoder_wait"],
-                   lever_arm=v["lever_arm"])
+                   lever_arm=v["lever_arm"],
+                   acceleration=VehicleAcceleration(v["vehicle_accel_std"], v["vehicle_accel_tau"]))
 
     def make_filter(self, aided: bool):
         """A fresh filter; `aided` only once an encoder is actually being received."""
@@ -153,4 +160,6 @@ class EstimatorConfig:
         # acceleration (RMS 1.05 -> 1.32 deg on flat), while the aided filter gains from it
         if aided:
             return TiltKalman(noise_from_imu(self.imu), self.gates, self.odometry, lever_arm=self.lever_arm)
-        return TiltKalman(noise_from_imu(self.imu), self.gates)
+        # the noise follows the samples' own rate when it is not sample_rate (rate_mismatch says so)
+        return TiltKalman(noise_from_imu(self.imu), self.gates, acceleration=self.acceleration,
+                          noise_for_period=noise_for_rate(self.imu))

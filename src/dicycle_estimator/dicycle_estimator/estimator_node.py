@@ -44,6 +44,7 @@ class EstimatorNode(Node):
         self.wants_encoder = self.cfg.odometry is not None and self.cfg.filter == "kalman"
         self.pairing = StampPairing(self.cfg.encoder_wait)    # Imu with the axle speed [m/s] of its stamp
         self._resets_logged = 0
+        self._rate_warned = False
         refuse_live_changes(self, "estimator parameters {names} are fixed; restart the node")
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self.tilt_pub = self.create_publisher(TiltEstimate, "tilt", reliable)
@@ -104,6 +105,12 @@ class EstimatorNode(Node):
             self._resets_logged = counters.resets
             self.get_logger().info(f"filter reset (time jump or gap) at stamp {msg.header.stamp.sec}."
                                    f"{msg.header.stamp.nanosec:09d}; {counters.resets} resets so far")
+        mismatch = getattr(self.tracker.filter, "rate_mismatch", None)
+        if mismatch and not self._rate_warned:
+            self._rate_warned = True
+            self.get_logger().warn(f"Imu samples arrive at {1.0 / mismatch[1]:.1f} Hz, not sample_rate = "
+                                   f"{1.0 / mismatch[0]:.1f} Hz: the Kalman noise model now follows the "
+                                   "samples' rate; set sample_rate to silence this")
         if est is None:
             return
         self.tilt_pub.publish(tilt_message(msg, est, self.tracker))

@@ -27,9 +27,32 @@ l·theta_ddot on x_b (theta_ddot from successive bias-corrected gyro rates) and 
 -l·theta_dot^2 on z_b (docs/sensors.md, from mount.body_kinematics). R grows by the variance
 l^2·var(theta_ddot) that the differentiated gyro noise brings.
 
+Without the encoder (IMU only) the vehicle's own forward acceleration a is a state too, an
+Ornstein-Uhlenbeck process (``VehicleAcceleration``: std sigma_a, correlation time tau_a) seen
+through z = theta - a/g. A vehicle whose speed stays bounded cannot accelerate one way for
+long, so a slow change of z is tilt and a fast one is acceleration; the gyro says which. When the
+IMU is still (gyro and z varying by no more than their noise for STILL_TIME) the filter also
+measures a = 0, so a parked vehicle's tilt does not wander with the gyro's bias walk. Measured in
+scripts/bench_estimator.py (seed 1, 100 Hz): tilt RMS 0.47 / 0.67 / 1.47 deg on the flat, bump
+and rapid-stop rides against 1.05 / 0.84 / 2.38 deg before; lowest of the IMU-only filters there,
+in 32 of 64 cells over seeds 1-8 (a large turn-on bias is learned slowly; docs/sensors.md).
+
 Two gates reject accelerometer updates: |f| - g beyond ``norm_gate``, and
 an innovation whose normalised square exceeds ``nis_gate`` (chi-square, 1 dof). A gated sample
-is a predict-only step; the covariance keeps growing, so the gate re-opens by itself.
+is a predict-only step. Updates NIS-gated for longer than GATE_RECOVERY (1 s) mean the state,
+not the accelerometer, is wrong (a vehicle accelerating that long would move the norm or be
+the acceleration state's business): the tilt variance is then raised by the squared
+innovation, so the next update is taken and no setting of the gates can make the filter
+diverge.
+
+A knock (a shock that makes the gyro read a burst of rotation that never happened) is a rate
+step no frame can make: |omega_k - omega_ref| beyond ``knock_angular_accel`` * dt plus 5 times
+the rms step between samples (its exponential mean over KNOCK_NOISE_WINDOW, at least the
+datasheet noise's, so a vibrating gyro is judged by its own spread). During such a burst (at most KNOCK_MAX_DURATION) the
+filter predicts with the last plausible rate omega_ref and adds the burst's increment
+((omega_k - omega_ref) dt)^2 to the tilt variance: if the rotation was real after all, the
+accelerometer corrects it at once; if it was a knock, nothing was integrated and neither tilt
+nor bias is dragged. A burst longer than KNOCK_MAX_DURATION is taken as real motion.
 """
 from __future__ import annotations
 
@@ -43,9 +66,19 @@ from dicycle_plant.params import GRAVITY
 from .sensors import DEG, SensorError, quantisation_variance, sampled_rate_variance
 
 
+GATE_RECOVERY = 1.0       # NIS-gated this long [s]: the state is wrong, open the gate (module docstring)
+STILL_WINDOW = 0.5        # time constant of the stillness test of the IMU-only filter [s]
+STILL_SPREAD = 4.0        # still: both variances within this factor of their noise
+STILL_TIME = 1.0          # quiet this long [s] is still
+STILL_ACCEL_STD = 0.02    # std of its "not accelerating" measurement [m/s^2]
+KNOCK_NOISE_WINDOW = 2.0  # time constant of the gyro step spread the knock test compares with [s]
+KNOCK_MAX_DURATION = 0.5  # a rate burst longer than this [s] is real motion, not a knock
+
+
 @dataclass(frozen=True)
 class KalmanNoise:
-    """Noise model of the filter, derived from an ImuConfig by :func:`noise_from_imu`."""
+    """Noise model of the filter, derived from an ImuConfig by :func:`noise_from_imu` (or from
+    a recording's still period, dicycle_analysis.imu_noise)."""
 
     gyro_psd: float            # S_gyro, white rate noise as integrated [(rad/s)^2·s]
     gyro_var: float            # per-sample variance of one gyro reading [(rad/s)^2]
@@ -53,8 +86,11 @@ class KalmanNoise:
     accel_var_x: float         # per-sample variance along x_b [(m/s^2)^2]
     accel_var_z: float         # per-sample variance along z_b [(m/s^2)^2]
     initial_bias_std: float    # std of the turn-on gyro bias [rad/s]
+    period: float | None = None   # sample period the per-sample terms are for [s], None = any
 
     def __post_init__(self):
+        if self.period is not None and not (math.isfinite(self.period) and self.period > 0.0):
+            raise SensorError(f"kalman period must be finite and > 0 [s], got {self.period!r}")
         for name in ("gyro_psd", "gyro_var", "bias_walk", "accel_var_x", "accel_var_z", "initial_bias_std"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
@@ -68,6 +104,7 @@ class Gates:
     norm_gate: float = 1.0     # skip the update when ||f| - g| exceeds this [m/s^2]
     nis_gate: float = 9.0      # skip the update when the NIS exceeds this (chi2, 1 dof; 9 = 3 sigma) [-]
     adaptive_window: float = 2.0   # time constant of the innovation-variance estimate, 0 = off [s]
+    knock_angular_accel: float = 10.0   # a gyro step beyond this x dt is a knock, 0 = no knock check [rad/s^2]
 
     def __post_init__(self):
         if not (math.isfinite(self.norm_gate) and self.norm_gate > 0.0):
@@ -76,6 +113,8 @@ class Gates:
             raise SensorError(f"nis_gate must be > 0 [-], got {self.nis_gate!r}")
         if not (math.isfinite(self.adaptive_window) and self.adaptive_window >= 0.0):
             raise SensorError(f"adaptive_window must be >= 0 [s], got {self.adaptive_window!r}")
+        if not (math.isfinite(self.knock_angular_accel) and self.knock_angular_accel >= 0.0):
+            raise SensorError(f"knock_angular_accel must be >= 0 [rad/s^2], got {self.knock_angular_accel!r}")
 
 
 def accel_tilt(f) -> float:
@@ -101,7 +140,7 @@ class UpdateResult:
     innovation: float          # [rad], NaN if the update could not be formed
     nis: float                 # [-]
     norm_error: float          # ||f| - g| [m/s^2]
-    reason: str                # "", "norm", "nis"
+    reason: str                # "", "norm", "nis", "knock"
 
 
 @dataclass(frozen=True)
@@ -123,18 +162,46 @@ class Odometry:
                 raise SensorError(f"odometry {name} must be finite and > 0, got {v!r}")
 
 
+@dataclass(frozen=True)
+class VehicleAcceleration:
+    """The IMU-only filter's model of the vehicle's forward acceleration: Ornstein-Uhlenbeck,
+    a' = -a / tau + w, stationary std ``std``. Defaults: a ridden two-wheeler changes speed by
+    about 1 m/s over about 1 s (the benchmark rides' speed schedules; scripts/bench_estimator.py
+    shows the RMS is flat within 0.1 deg for std 0.5-2 m/s^2 and tau 0.5-2 s)."""
+
+    std: float = 1.0           # [m/s^2]
+    tau: float = 1.0           # correlation time [s]
+
+    def __post_init__(self):
+        for name in ("std", "tau"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise SensorError(f"vehicle acceleration {name} must be finite and > 0 "
+                                  f"[{'m/s^2' if name == 'std' else 's'}], got {v!r}")
+
+
 class TiltKalman:
     name = "kalman"
 
     def __init__(self, noise: KalmanNoise, gates: Gates = Gates(), odometry: Odometry | None = None,
-                 lever_arm: float = 0.0):
+                 lever_arm: float = 0.0, acceleration: VehicleAcceleration | None = VehicleAcceleration(),
+                 noise_for_period=None):
+        """``acceleration`` is the IMU-only filter's vehicle-acceleration state (None: a platform
+        that does not accelerate, the sensor-model filter alone); with ``odometry`` the encoder's
+        [speed, accel] states take its place. ``noise_for_period(dt) -> KalmanNoise`` lets the
+        filter re-derive its noise when the samples arrive at another rate than ``noise`` was
+        made for (``rate_mismatch`` then says so)."""
         if not (math.isfinite(lever_arm) and abs(lever_arm) <= 5.0):
             raise SensorError(f"lever_arm must be finite and within +-5 m, got {lever_arm!r}")
         self.lever_arm = lever_arm
         self.noise = noise
+        self.noise_for_period = noise_for_period
+        self.rate_mismatch = None           # (configured, measured) period [s] once re-derived
         self.gates = gates
         self.odometry = odometry
-        self.state_names = ("theta", "gyro_bias") + (("speed", "accel") if odometry else ())
+        self.acceleration = None if odometry else acceleration
+        self.state_names = ("theta", "gyro_bias") + (
+            ("speed", "accel") if odometry else ("accel",) if self.acceleration else ())
         n = len(self.state_names)
         from filterpy.kalman import KalmanFilter   # 0.7 s of imports (scipy.stats): only where a filter runs
         self.kf = KalmanFilter(dim_x=n, dim_z=1, dim_u=1)
@@ -144,19 +211,35 @@ class TiltKalman:
         if odometry:
             self.h_accel[0, 3] = -1.0 / GRAVITY
             self.h_speed = np.array([[0.0, 0.0, 1.0, 0.0]])
+        elif self.acceleration:
+            self.h_accel[0, 2] = -1.0 / GRAVITY
+            self.h_still = np.array([[0.0, 0.0, 1.0]])
+        self._still = None
         self.initialised = False
         self.rate = 0.0
-        self.innovation_var = None
+        self.innovation_var = None          # exponential variance of the innovations about their mean [rad^2]
+        self.innovation_mean = 0.0          # [rad]
         self._dt = 0.0
         self._transition_dt = None          # dt [s] that kf.F, kf.B, kf.Q were built for
         self._angular_accel = 0.0
         self._previous_rate = None
+        self._plausible_rate = None         # omega_ref of the knock check [rad/s]
+        self._knock_time = 0.0              # how long the current burst has lasted [s]
+        self._step_var = None               # EW mean square of gyro sample-to-sample steps [(rad/s)^2]
+        self._gated_time = 0.0              # how long updates have been NIS-gated in a row [s]
+        self._mean_dt = None
+        self.knocks = 0                     # bursts held so far
 
     def reset(self):
         self.initialised = False
         self.innovation_var = None
         self._previous_rate = None
         self._angular_accel = 0.0
+        self._plausible_rate = None
+        self._knock_time = 0.0
+        self._gated_time = 0.0
+        self._still = None
+        self._step_var = None
 
     def initialise(self, f, speed: float | None = None):
         """Start from the accelerometer's tilt, an unknown bias, and (aided) the measured speed at rest-like acceleration."""
@@ -167,6 +250,10 @@ class TiltKalman:
         if self.odometry:
             x[2, 0] = speed if speed is not None else 0.0
             p += [self.odometry.speed_var if speed is not None else 100.0, 1.0]
+        elif self.acceleration:
+            # the first sample's tilt may hold an acceleration of the stationary std
+            p[0] += (self.acceleration.std / GRAVITY) ** 2
+            p += [self.acceleration.std ** 2]
         self.kf.x, self.kf.P = x, np.diag(p)
         self.initialised = True
 
@@ -180,6 +267,8 @@ class TiltKalman:
         x[:2], p[:2, :2] = other.kf.x[:2], other.kf.P[:2, :2]
         if self.odometry:
             p[2, 2], p[3, 3] = 100.0, 1.0
+        elif self.acceleration:
+            p[2, 2] = self.acceleration.std ** 2
         self.kf.x, self.kf.P = x, p
         self.initialised = True
         self._previous_rate = other._previous_rate
@@ -199,18 +288,75 @@ class TiltKalman:
             F[2, 3] = dt
             qj = self.odometry.jerk_psd
             Q[2:, 2:] = [[qj * dt ** 3 / 3.0, qj * dt ** 2 / 2.0], [qj * dt ** 2 / 2.0, qj * dt]]
+        elif self.acceleration:
+            decay = math.exp(-dt / self.acceleration.tau)
+            F[2, 2] = decay
+            Q[2, 2] = self.acceleration.std ** 2 * (1.0 - decay * decay)
         return F, B, Q
 
+    def _follow_rate(self, dt: float):
+        """Re-derive the noise when the mean sample period is off the configured one by > 25 %."""
+        self._mean_dt = dt if self._mean_dt is None else self._mean_dt + 0.05 * (dt - self._mean_dt)
+        period = self.noise.period
+        if self.noise_for_period is None or period is None or abs(self._mean_dt - period) <= 0.25 * period:
+            return
+        self.rate_mismatch = (self.rate_mismatch or (period,))[:1] + (self._mean_dt,)
+        self.noise = self.noise_for_period(self._mean_dt)
+        self._transition_dt = None
+
+    def _knock_checked(self, gyro_rate: float, dt: float) -> float:
+        """The rate to integrate: the gyro's, or during a knock the last plausible one (module docstring)."""
+        step = self.gates.knock_angular_accel
+        if step == 0.0 or self._plausible_rate is None:
+            self._plausible_rate = gyro_rate
+            return gyro_rate
+        excess = gyro_rate - self._plausible_rate
+        floor = 2.0 * self.noise.gyro_var
+        if self._step_var is None:
+            self._step_var = floor
+        if abs(excess) > step * dt + 5.0 * math.sqrt(max(floor, self._step_var)) and self._knock_time < KNOCK_MAX_DURATION:
+            if self._knock_time == 0.0:
+                self.knocks += 1
+            self._knock_time += dt
+            self.kf.P[0, 0] += (excess * dt) ** 2
+            return self._plausible_rate
+        # the spread of sample-to-sample steps as this gyro shows it (vibration, noise above the datasheet's)
+        self._step_var += min(1.0, dt / KNOCK_NOISE_WINDOW) * (excess * excess - self._step_var)
+        self._plausible_rate = gyro_rate
+        self._knock_time = 0.0
+        return gyro_rate
+
     def predict(self, gyro_rate: float, dt: float):
+        self._follow_rate(dt)
         if dt != self._transition_dt:        # a fixed sample period builds them once
             self.kf.F, self.kf.B, self.kf.Q = self.transition(dt)
             self._transition_dt = dt
+        gyro_rate = self._knock_checked(gyro_rate, dt)
         self.kf.predict(u=np.array([[gyro_rate]]))
         self.rate = gyro_rate - self.bias
         self._dt = dt
         # the bias cancels in the difference; a gap (several periods) gives its mean instead
         self._angular_accel = 0.0 if self._previous_rate is None else (gyro_rate - self._previous_rate) / dt
         self._previous_rate = gyro_rate
+
+    def _still_update(self, f, r_sensor: float):
+        """A still IMU (gyro and accelerometer tilt both varying by no more than their noise over
+        STILL_WINDOW) is not accelerating: the measurement a = 0 (module docstring)."""
+        lam = min(1.0, self._dt / STILL_WINDOW)
+        rate, z = self._previous_rate, accel_tilt(f)
+        if self._still is None:
+            self._still = [rate, 0.0, z, 0.0, 0.0]
+        m = self._still
+        for i, v in ((0, rate), (2, z)):
+            d = v - m[i]
+            m[i] += lam * d
+            m[i + 1] += lam * (d * d - m[i + 1])
+        quiet = m[1] <= STILL_SPREAD * self.noise.gyro_var and m[3] <= STILL_SPREAD * r_sensor
+        m[4] = m[4] + self._dt if quiet else 0.0
+        if m[4] >= STILL_TIME:
+            self.kf.update(np.array([[0.0]]), R=np.array([[STILL_ACCEL_STD ** 2]]), H=self.h_still)
+            return True
+        return False
 
     def lever_compensated(self, f):
         """The specific force at the pivot [m/s^2]: f minus the frame rotation's lever-arm terms."""
@@ -235,18 +381,30 @@ class TiltKalman:
         H = self.h_accel
         hph = float((H @ self.kf.P @ H.T)[0, 0])
         innovation = z - float((H @ self.kf.x)[0, 0])
+        if self._knock_time > 0.0:        # a knock shakes the accelerometer too
+            return UpdateResult(False, innovation, innovation * innovation / (hph + r), e, "knock")
+        if e > self.gates.norm_gate:
+            return UpdateResult(False, innovation, innovation * innovation / (hph + r), e, "norm")
         window = self.gates.adaptive_window
         if window > 0.0:
             if self.innovation_var is None:
-                self.innovation_var = r + hph
+                self.innovation_var, self.innovation_mean = r + hph, 0.0
             lam = min(1.0, self._dt / window)
-            self.innovation_var += lam * (innovation * innovation - self.innovation_var)
+            # the spread about the mean: a persistent innovation is a wrong state, not noise
+            d = innovation - self.innovation_mean
+            self.innovation_mean += lam * d
+            self.innovation_var += lam * ((1.0 - lam) * d * d - self.innovation_var)
             r = max(r, self.innovation_var - hph)
         nis = innovation * innovation / (hph + r)
-        if e > self.gates.norm_gate:
-            return UpdateResult(False, innovation, nis, e, "norm")
         if nis > self.gates.nis_gate:
-            return UpdateResult(False, innovation, nis, e, "nis")
+            self._gated_time += self._dt
+            if self._gated_time <= GATE_RECOVERY:
+                return UpdateResult(False, innovation, nis, e, "nis")
+            self.kf.P[0, 0] += innovation * innovation       # the state is wrong: re-open the gate
+            self._gated_time = 0.0
+        self._gated_time = 0.0
+        if self.acceleration:
+            self._still_update(f, accel_tilt_variance(f, self.noise))
         self.kf.update(np.array([[z]]), R=np.array([[r]]), H=H)
         return UpdateResult(True, innovation, nis, e, "")
 
@@ -282,4 +440,10 @@ def noise_from_imu(cfg) -> KalmanNoise:
     return KalmanNoise(gyro_psd=per_sample * h, gyro_var=cfg.gyro_variance(),
                        bias_walk=cfg.gyro.bias_walk * DEG,
                        accel_var_x=float(accel_var[0]), accel_var_z=float(accel_var[2]),
-                       initial_bias_std=cfg.gyro.bias_bound * DEG / math.sqrt(3.0))
+                       initial_bias_std=cfg.gyro.bias_bound * DEG / math.sqrt(3.0), period=h)
+
+
+def noise_for_rate(cfg):
+    """``noise_for_period`` of a TiltKalman: the same sensors' noise at another sample period."""
+    from dataclasses import replace
+    return lambda period: noise_from_imu(replace(cfg, rate=min(10000.0, max(1.0, 1.0 / period))))
