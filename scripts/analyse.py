@@ -73,8 +73,14 @@ def main(argv=None) -> int:
         print(f"analyse: {err}", file=sys.stderr)
         return 2
     for run in report["runs"]:
-        if run.get("imu_axes") and run.get("main_source") == "imu":
+        if run.get("imu_axes") and run.get("main_source") in ("kalman", "imu"):
             print(f"  {run['bag']}: IMU {run['imu_topic']}, axes {run['imu_axes']} ({run['imu_axes_from']})")
+        kalman = run["sources"].get("kalman")
+        if kalman and run.get("main_source") == "kalman":
+            accel = run["sources"].get("imu", {}).get("tilt_range_deg", float("nan"))
+            print(f"  {run['bag']}: Kalman tilt range {kalman['tilt_range_deg']:.2f} deg (accelerometer alone "
+                  f"{accel:.2f} deg), gyro bias {kalman['gyro_bias_rad_s']:+.5f} +- "
+                  f"{kalman['gyro_bias_std_rad_s']:.5f} rad/s; noise from {kalman['noise_from']}")
         if run.get("scenario") is None:                   # not a protocol run: its own line
             tilt = run["sources"][run["main_source"]].get("tilt", {})
             swing = f"swing {tilt['frequency_hz']:.3f} Hz" if tilt.get("clear") else "no swing"

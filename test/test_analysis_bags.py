@@ -189,7 +189,8 @@ REAL = Path(SHARED) / "outside_data" / "imu_tools_sparkfun_razor.bag"
 @pytest.mark.skipif(not REAL.exists(), reason="shared/outside_data not present")
 def test_the_imu_only_path_on_a_real_device_bag(tmp_path):
     r = analyse_bag(REAL)
-    assert r["main_source"] == "imu" and r["imu_topic"]
+    assert r["main_source"] == "kalman" and r["imu_topic"]    # the project's filter; the accelerometer beside
+    assert r["sources"]["imu"]["samples"] == r["sources"]["kalman"]["samples"]
     tilt = r["sources"]["imu"]["tilt"]
     assert 0.3 <= tilt["frequency_hz"] <= 5.0 and 0.0 < tilt["confidence"] <= 1.0
     assert r["sources"]["imu"]["samples"] > 1000
@@ -209,7 +210,7 @@ MOUNTS = {"imu_tools_phidgets_imu_upside_down.bag": "+x forward, -z up",
 @pytest.mark.parametrize("name", sorted(MOUNTS))
 def test_every_real_device_bag_is_analysed_in_its_own_mount(name):
     r = analyse_bag(OUTSIDE / name)
-    assert r["main_source"] == "imu" and r["sources"]["imu"]["samples"] > 1000
+    assert r["main_source"] == "kalman" and r["sources"]["imu"]["samples"] > 1000
     if MOUNTS[name]:
         assert r["imu_axes"] == MOUNTS[name]
     if name.startswith("imu_tools_phidgets"):        # upside down: no longer a tilt near 180 deg that wraps

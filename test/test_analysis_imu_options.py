@@ -88,7 +88,8 @@ def test_the_auto_mount_misses_a_plus_y_forward_imu_and_the_given_mount_finds_it
     assert out.returncode == 0, out.stderr
     assert "axes +x forward, +z up (gravity over the first samples (auto))" in out.stdout and "no swing" in out.stdout
     md = (tmp_path / "r" / "report.md").read_text()
-    assert "| b | accelerometer tilt of the IMU (no filter) (/imu/data) | +x forward, +z up" in md
+    assert "| b | Kalman tilt of the IMU (IMU-only filter) (/imu/data) | +x forward, +z up" in md
+    assert "## The IMU-only Kalman filter on Imu-only bags" in md and "accelerometer tilt range" in md
     out = subprocess.run([sys.executable, ANALYSE, str(bag), "--no-figures", "--out", str(tmp_path / "r2"),
                           "--forward-axis", "+y", "--up-axis", "+z"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr

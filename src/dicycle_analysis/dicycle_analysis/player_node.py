@@ -33,6 +33,8 @@ PARAMETERS = {
     "rate": (float, "-", "replay speed factor, 0 = as fast as possible", 0.0, 1000.0),
     "loop": (bool, "", "start again at the end", None, None),
     "start_offset": (float, "s", "skip this much of the bag's start", 0.0, 1e7),
+    "duration": (float, "s", "replay this much of the bag after start_offset (ros2 bag play's "
+                 "--playback-duration), 0 = to the end", 0.0, 1e7),
     "topics": (str, "", "comma-separated topics to replay, '' = all", None, None),
     "publish_clock": (bool, "", "publish /clock from the bag stamps", None, None),
     "wait_for_subscribers": (int, "count", "matched readers each replayed topic that has readers in the graph "
@@ -112,7 +114,11 @@ class PlayerNode(Node):
             raise ParameterError(f"bag {v['bag_path']} holds no messages on {topics or 'any topic'}")
         refuse_undecodable(v["bag_path"], self.messages)
         first = self.messages[0].stamp_ns + int(v["start_offset"] * 1e9)
-        self.messages = [m for m in self.messages if m.stamp_ns >= first]
+        last = first + int(v["duration"] * 1e9) if v["duration"] > 0.0 else None
+        self.messages = [m for m in self.messages if m.stamp_ns >= first and (last is None or m.stamp_ns < last)]
+        if not self.messages:
+            raise ParameterError(f"bag {v['bag_path']} holds no messages from start_offset = {v['start_offset']:g} s "
+                                 f"for duration = {v['duration']:g} s")
         self.pubs = {}
         for m in self.messages:
             if m.topic not in self.pubs:

@@ -2,8 +2,9 @@
 Markdown, PNG figures a reader of the paper recognises). Same pipeline as the live node.
 
 Works on the project's bags (rosbag2, MCAP or sqlite3) and on any bag holding only
-sensor_msgs/Imu from a real vehicle (rosbag1 or rosbag2): the Imu-only path takes the
-accelerometer tilt and the gyro rate.
+sensor_msgs/Imu from a real vehicle (rosbag1 or rosbag2): the Imu-only path runs the project's
+IMU-only Kalman filter over the samples (dicycle_analysis.imu_kalman, noise from the data) and
+shows the accelerometer tilt alone beside it.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .bags import BagError, custom_data, dicycle_typestore, open_reader, salvage
+from .imu_kalman import kalman_tilt
 from .pipeline import (ImuTilt, SwingAnalyzer, controller_gains, margins_for, pendulum_terms,
                        rate_at_zero_crossings, tilt_sample)
 from dicycle_plant.params import GRAVITY
@@ -27,7 +29,9 @@ from .spectrum import BOOTSTRAP, SpectrumError
 
 PAPER = {"bump": (1.076, 1.174), "rapid_stop": (0.881, 0.881)}
 SOURCE_NAMES = {"estimate": "estimator tilt", "ground_truth": "ground-truth pitch",
-                "imu": "accelerometer tilt of the IMU (no filter)"}
+                "kalman": "Kalman tilt of the IMU (IMU-only filter)",
+                "imu": "accelerometer tilt of the IMU alone (no filter)"}
+MAIN_SOURCES = ("estimate", "ground_truth", "kalman", "imu")     # the first present is the main one
 MIN_CONFIDENCE = 0.3     # below it (or with the peak on a band edge) a run shows "no clear swing"
 
 
@@ -57,7 +61,8 @@ def clear_swing(est) -> bool:
     power (white noise reads below 0.3, a clean swing above 0.8: test_analysis_core.py)."""
     return bool(math.isfinite(est.frequency) and not est.at_edge and est.confidence >= MIN_CONFIDENCE)
 SOURCES = (("estimate", "/tilt", "frame"), ("ground_truth", "/state", "frame"),
-           ("rider", "/state", "rider"), ("imu", None, "frame"), ("drive", "/state", "frame"))
+           ("rider", "/state", "rider"), ("kalman", None, "frame"), ("imu", None, "frame"),
+           ("drive", "/state", "frame"))
 K3_GRID = np.linspace(1.0, 200.0, 200)
 
 
@@ -76,6 +81,8 @@ class _Collector:
                           for name, _, _ in SOURCES}
         self.imu = ImuTilt(options.axes)
         self.options = options
+        self.raw = ([], [], [])          # the Imu samples: stamps [ns], accel, gyro (sensor axes)
+        self.kalman = None               # what imu_kalman says of its run, once run
 
     def wanted(self, imu_topic) -> dict:
         """{topic: type} read (by name and type: another bag's /state may be something else)."""
@@ -99,12 +106,22 @@ class _Collector:
         else:
             for s in self.imu.add(msg):
                 a["imu"].add(*s)
+            acc, w = msg.linear_acceleration, msg.angular_velocity
+            self.raw[0].append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+            self.raw[1].append((acc.x, acc.y, acc.z))
+            self.raw[2].append((w.x, w.y, w.z))
 
     def result(self, imu_topic, note=None):
         for s in self.imu.flush():
             self.analyzers["imu"].add(*s)
         axes = f"{self.imu.axes.forward} forward, {self.imu.axes.up} up" if self.imu.axes else None
-        return self.analyzers, imu_topic, axes, note
+        if self.imu.axes and len(self.raw[0]) >= 16 and len(self.analyzers["estimate"].samples) < 16:
+            # no estimator in the bag (a real vehicle's): the project's filter on its samples
+            order = np.argsort(np.asarray(self.raw[0]), kind="stable")
+            samples, self.kalman = kalman_tilt(*([c[i] for i in order] for c in self.raw), self.imu.axes)
+            for s in samples:
+                self.analyzers["kalman"].add(*s)
+        return self.analyzers, imu_topic, axes, note, self.kalman
 
 
 def _collect(path, typestore, options=DEFAULT_OPTIONS):
@@ -199,7 +216,7 @@ def analyse_bag(path, typestore=None, options=DEFAULT_OPTIONS, window=None, coll
         custom = custom_data(path) if path.is_dir() else {}
     except BagError:
         custom = {}                      # no readable metadata.yaml: a damaged bag, salvaged below
-    analyzers, imu_topic, imu_axes, damage = collected or _collect(path, typestore, options)
+    analyzers, imu_topic, imu_axes, damage, kalman = collected or _collect(path, typestore, options)
     if window is not None:
         analyzers = _windowed(analyzers, window)
         if all(len(a.samples) < 16 for a in analyzers.values()):
@@ -240,7 +257,7 @@ def analyse_bag(path, typestore=None, options=DEFAULT_OPTIONS, window=None, coll
             # the bootstrap interval for the number the tables use (the main source's tilt) only:
             # 100 resamples for each of 13 spectra made the analysis 7x a bare read of the bags
             interval = signal == "tilt" and name == next(
-                (s for s in ("estimate", "ground_truth", "imu") if len(analyzers[s].samples) >= 16), None)
+                (s for s in MAIN_SOURCES if len(analyzers[s].samples) >= 16), None)
             try:
                 est = analyzer.estimate(signal, bootstrap=BOOTSTRAP if interval else 0)
             except SpectrumError as err:
@@ -250,10 +267,12 @@ def analyse_bag(path, typestore=None, options=DEFAULT_OPTIONS, window=None, coll
                              "confidence": est.confidence, "resolution_hz": est.resolution, "at_edge": est.at_edge,
                              "clear": clear_swing(est)}
             entry.setdefault("spectra", {})[signal] = {"freqs": est.freqs, "power": est.power}
+        if name == "kalman" and kalman:
+            entry.update(kalman)
         out["sources"][name] = entry
     if not out["sources"]:
         raise BagError(f"bag {path} holds no tilt, state or Imu samples to analyse")
-    main = next((s for s in ("estimate", "ground_truth", "imu") if s in out["sources"]), None)
+    main = next((s for s in MAIN_SOURCES if s in out["sources"]), None)
     if main is None:
         raise BagError(f"bag {path} holds no tilt, state or Imu samples to analyse")
     out["main_source"] = main
@@ -522,13 +541,27 @@ def markdown(runs, errors, cells, include_failed=False, figures=()) -> str:
         swing = f"{t['frequency_hz']:.3f}" if t.get("clear") else "no swing"
         band = s.get("band_hz") or r.get("band_hz") or [math.nan, math.nan]
         source = SOURCE_NAMES.get(r["main_source"], r["main_source"])
-        if r["main_source"] == "imu":
+        if r["main_source"] in ("kalman", "imu"):
             source += f" ({r.get('imu_topic')})"
         axes = f"{r['imu_axes']} ({r['imu_axes_from']})" if r.get("imu_axes") else "-"
         lines.append(f"| {_run_name(r)} | {source} | {axes} | {band[0]:g}-{band[1]:.2f} | "
                      f"{r['subject'] or '-'} | {r['scenario'] or '-'} | {r.get('verdict') or 'not recorded'} | "
                      f"{swing} | {t.get('confidence', math.nan):.2f} | "
                      f"{s['tilt_range_deg']:.2f} | {rider:.2f} | {s['theta_dot0']:.3f} |")
+    filtered = [r for r in runs if "kalman" in r["sources"]]
+    if filtered:
+        lines += ["", "## The IMU-only Kalman filter on Imu-only bags", "",
+                  "The project's filter (dicycle_estimator.kalman; docs/sensors.md) over each bag's Imu samples, "
+                  "beside the accelerometer tilt alone.", "",
+                  "| bag | Kalman tilt range [deg] | accelerometer tilt range [deg] | gyro bias [rad/s] | "
+                  "noise from | gated / knocks / dropped |", "|---|---|---|---|---|---|"]
+        for r in filtered:
+            k = r["sources"]["kalman"]
+            accel = r["sources"].get("imu", {}).get("tilt_range_deg", math.nan)
+            lines.append(f"| {_run_name(r)} | {k['tilt_range_deg']:.2f} | {accel:.2f} | "
+                         f"{k.get('gyro_bias_rad_s', math.nan):+.5f} ± {k.get('gyro_bias_std_rad_s', math.nan):.5f} | "
+                         f"{k.get('noise_from', '-')} | {k.get('gated', 0)} / {k.get('knocks', 0)} / "
+                         f"{k.get('dropped', 0)} |")
     notes = [n for r in runs for n in r.get("notes", [])]
     if notes:
         lines += ["", "## Notes", ""] + [f"- {n}" for n in notes]

@@ -69,6 +69,7 @@ from .sensors import DEG, SensorError, quantisation_variance, sampled_rate_varia
 GATE_RECOVERY = 1.0       # NIS-gated this long [s]: the state is wrong, open the gate (module docstring)
 STILL_WINDOW = 0.5        # time constant of the stillness test of the IMU-only filter [s]
 STILL_SPREAD = 4.0        # still: both variances within this factor of their noise
+STILL_JUMP = 4.0          # a sample this many sigma off the still mean ends stillness at once
 STILL_TIME = 1.0          # quiet this long [s] is still
 STILL_ACCEL_STD = 0.02    # std of its "not accelerating" measurement [m/s^2]
 KNOCK_NOISE_WINDOW = 2.0  # time constant of the gyro step spread the knock test compares with [s]
@@ -224,6 +225,7 @@ class TiltKalman:
         self._angular_accel = 0.0
         self._previous_rate = None
         self._plausible_rate = None         # omega_ref of the knock check [rad/s]
+        self._integrated_rate = None        # the last rate integrated [rad/s]
         self._knock_time = 0.0              # how long the current burst has lasted [s]
         self._step_var = None               # EW mean square of gyro sample-to-sample steps [(rad/s)^2]
         self._gated_time = 0.0              # how long updates have been NIS-gated in a row [s]
@@ -236,6 +238,7 @@ class TiltKalman:
         self._previous_rate = None
         self._angular_accel = 0.0
         self._plausible_rate = None
+        self._integrated_rate = None
         self._knock_time = 0.0
         self._gated_time = 0.0
         self._still = None
@@ -332,7 +335,11 @@ class TiltKalman:
             self.kf.F, self.kf.B, self.kf.Q = self.transition(dt)
             self._transition_dt = dt
         gyro_rate = self._knock_checked(gyro_rate, dt)
-        self.kf.predict(u=np.array([[gyro_rate]]))
+        # trapezoid rule between two instantaneous samples (the rectangle rule lags a 1 Hz swing
+        # sampled at 10 Hz by half a period: 1.4 deg of a 4 deg swing)
+        previous = self._integrated_rate if self._integrated_rate is not None else gyro_rate
+        self._integrated_rate = gyro_rate
+        self.kf.predict(u=np.array([[0.5 * (previous + gyro_rate)]]))
         self.rate = gyro_rate - self.bias
         self._dt = dt
         # the bias cancels in the difference; a gap (several periods) gives its mean instead
@@ -347,11 +354,13 @@ class TiltKalman:
         if self._still is None:
             self._still = [rate, 0.0, z, 0.0, 0.0]
         m = self._still
-        for i, v in ((0, rate), (2, z)):
+        jump = False
+        for i, v, var in ((0, rate, self.noise.gyro_var), (2, z, r_sensor)):
             d = v - m[i]
+            jump = jump or d * d > STILL_JUMP ** 2 * var     # motion starts now: the mean lags behind
             m[i] += lam * d
             m[i + 1] += lam * (d * d - m[i + 1])
-        quiet = m[1] <= STILL_SPREAD * self.noise.gyro_var and m[3] <= STILL_SPREAD * r_sensor
+        quiet = not jump and m[1] <= STILL_SPREAD * self.noise.gyro_var and m[3] <= STILL_SPREAD * r_sensor
         m[4] = m[4] + self._dt if quiet else 0.0
         if m[4] >= STILL_TIME:
             self.kf.update(np.array([[0.0]]), R=np.array([[STILL_ACCEL_STD ** 2]]), H=self.h_still)
@@ -400,7 +409,11 @@ class TiltKalman:
             self._gated_time += self._dt
             if self._gated_time <= GATE_RECOVERY:
                 return UpdateResult(False, innovation, nis, e, "nis")
-            self.kf.P[0, 0] += innovation * innovation       # the state is wrong: re-open the gate
+            # the state is wrong: re-open the gate; without the encoder the innovation may be tilt
+            # or a sudden acceleration, and the two shares are left to the dynamics to sort out
+            self.kf.P[0, 0] += innovation * innovation
+            if self.acceleration:
+                self.kf.P[2, 2] += (GRAVITY * innovation) ** 2
             self._gated_time = 0.0
         self._gated_time = 0.0
         if self.acceleration:

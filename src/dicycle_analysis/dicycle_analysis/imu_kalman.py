@@ -1,0 +1,125 @@
+"""The project's IMU-only Kalman filter on a recording's Imu samples (a real vehicle's bag).
+
+The filter is the estimator's pure core (dicycle_estimator.kalman.TiltKalman, IMU-only: tilt,
+gyro bias, vehicle acceleration). Its noise comes from the recording itself where it can:
+
+* the sample period is the median stamp difference;
+* a still period is the STILL_S window with the least gyro variance, accepted when the gyro's
+  std stays below STILL_RATE_STD, the accelerometer tilt's below STILL_TILT_STD and the
+  specific-force norm within STILL_NORM_ERROR of g (a scale error of a few percent passes),
+  grown over the windows next to it that are as still (variances within GROW times its own);
+  its gyro variance and its accelerometer x/z
+  variances are the filter's per-sample noise;
+* without one, the noise is the project's sensor model (ADXL335 + LISY300AL,
+  dicycle_estimator.kalman.noise_from_imu) at the recording's rate, and the result says so.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from dicycle_estimator.imu import ImuConfig
+from dicycle_estimator.kalman import TiltKalman, noise_from_imu
+from dicycle_estimator.tracker import NS, TiltTracker
+from dicycle_plant.params import GRAVITY
+
+STILL_S = 1.0                   # length of the still window [s]
+STILL_RATE_STD = 0.02           # gyro std below which the IMU is still [rad/s] (1.1 deg/s)
+STILL_TILT_STD = math.radians(1.0)   # accelerometer tilt std below which it is still [rad]
+STILL_NORM_ERROR = 0.5          # | mean |f| - g | below which it is still [m/s^2]
+GROW = 4.0                      # a neighbouring window this close in variance is the same still period
+VARIANCE_FLOOR = 1e-10          # a quantised channel can read constant: never a zero variance
+
+
+def _rolling(x: np.ndarray, n: int):
+    """Mean and variance of every window of n consecutive samples."""
+    c1 = np.concatenate([[0.0], np.cumsum(x)])
+    c2 = np.concatenate([[0.0], np.cumsum(x * x)])
+    mean = (c1[n:] - c1[:-n]) / n
+    return mean, np.maximum(0.0, (c2[n:] - c2[:-n]) / n - mean * mean)
+
+
+def still_period(t: np.ndarray, f: np.ndarray, rate: np.ndarray):
+    """Index range [i, j) of the stillest STILL_S window of body-frame samples (stamps [s],
+    specific force (N, 3) [m/s^2], pitch rate [rad/s]), or None when no window is still."""
+    if t.size < 2:
+        return None
+    h = float(np.median(np.diff(t)))
+    n = max(8, int(round(STILL_S / h))) if h > 0 else 0
+    if n == 0 or t.size < n:
+        return None
+    _, rate_var = _rolling(rate, n)
+    _, tilt_var = _rolling(np.arctan2(-f[:, 0], f[:, 2]), n)
+    norm_mean, _ = _rolling(np.linalg.norm(f, axis=1), n)
+    span = t[n - 1:] - t[:t.size - n + 1]
+    ok = ((rate_var <= STILL_RATE_STD ** 2) & (tilt_var <= STILL_TILT_STD ** 2)
+          & (np.abs(norm_mean - GRAVITY) <= STILL_NORM_ERROR) & (span <= 1.5 * STILL_S))
+    if not ok.any():
+        return None
+    # the stillest window, grown over the still windows around it: the least variance of many
+    # windows alone would understate the noise
+    lo = hi = int(np.argmin(np.where(ok, rate_var, np.inf)))
+    alike = ok & (rate_var <= GROW * rate_var[lo] + VARIANCE_FLOOR) & (tilt_var <= GROW * tilt_var[lo] + VARIANCE_FLOOR)
+    while lo > 0 and alike[lo - 1]:
+        lo -= 1
+    while hi + 1 < ok.size and alike[hi + 1]:
+        hi += 1
+    return lo, hi + n
+
+
+def recording_noise(t: np.ndarray, f: np.ndarray, rate: np.ndarray):
+    """(KalmanNoise, description dict) for a recording (see the module docstring)."""
+    period = float(np.median(np.diff(t)))
+    model = noise_from_imu(ImuConfig(rate=min(10000.0, max(1.0, 1.0 / period))))
+    still = still_period(t, f, rate)
+    info = {"rate_hz": 1.0 / period, "still_period_s": None}
+    if still is None:
+        info["noise_from"] = (f"the ADXL335/LISY300AL model at {1.0 / period:.1f} Hz (no still period of "
+                              f"{STILL_S:g} s in the recording)")
+        return model, info
+    i, j = still
+    gyro_var = max(VARIANCE_FLOOR, float(np.var(rate[i:j])))
+    ax, az = (max(VARIANCE_FLOOR, float(np.var(f[i:j, k]))) for k in (0, 2))
+    noise = replace(model, gyro_psd=gyro_var * period, gyro_var=gyro_var, accel_var_x=ax, accel_var_z=az)
+    info.update({"still_period_s": [float(t[i] - t[0]), float(t[j - 1] - t[0])],
+                 "gyro_std_rad_s": math.sqrt(gyro_var), "accel_std_m_s2": [math.sqrt(ax), math.sqrt(az)],
+                 "still_mean_rate_rad_s": float(np.mean(rate[i:j])),
+                 "noise_from": (f"the still period {t[i] - t[0]:.1f}-{t[j - 1] - t[0]:.1f} s (gyro std "
+                                f"{math.degrees(math.sqrt(gyro_var)):.3f} deg/s, accelerometer x/z std "
+                                f"{math.sqrt(ax):.4f}/{math.sqrt(az):.4f} m/s^2) at {1.0 / period:.1f} Hz")})
+    return noise, info
+
+
+def kalman_tilt(stamps_ns, accel, gyro, axes):
+    """([(t [s], tilt [rad], bias-corrected rate [rad/s])], description) of the IMU-only Kalman
+    run over a recording's samples in sensor axes (stamps [ns], accel [m/s^2], gyro [rad/s]),
+    mapped to the body by axes (an AxisMap)."""
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    rot = axes.matrix()
+    f = np.asarray(accel, dtype=float) @ rot.T
+    rate = np.asarray(gyro, dtype=float) @ rot[1]
+    t = stamps / NS
+    noise, info = recording_noise(t, f, rate)
+    filt = TiltKalman(noise)
+    tracker = TiltTracker(filt, axes)
+    out, biases, bias_var = [], [], math.nan
+    for ns, a, w in zip(stamps.tolist(), accel, gyro):
+        est = tracker.process(ns, a, w)
+        if est is None:
+            continue
+        out.append((ns / NS, est.theta, est.theta_rate))
+        biases.append(est.gyro_bias)
+        bias_var = float(est.covariance[1, 1])
+    c = tracker.counters
+    late = np.asarray(biases[len(biases) // 2:], dtype=float)
+    info.update({"filter": "the project's IMU-only Kalman filter (dicycle_estimator.kalman: tilt, gyro bias, "
+                           "vehicle acceleration)",
+                 "gyro_bias_rad_s": float(biases[-1]) if biases else math.nan,
+                 "gyro_bias_std_rad_s": math.sqrt(bias_var) if math.isfinite(bias_var) else math.nan,
+                 "gyro_bias_median_late_rad_s": float(np.median(late)) if late.size else math.nan,
+                 "samples": c.samples, "dropped": c.dropped, "gated": c.gated, "resets": c.resets,
+                 "knocks": filt.knocks})
+    return out, info
+
