@@ -22,7 +22,9 @@ PURE = {
                           "defaults", "messages"),
     "dicycle_controller": ("law", "supervisor", "controller", "scripted", "profiles", "controller_config",
                            "ground_truth_run", "messages"),
-    "dicycle_analysis": ("bags", "spectrum", "resonance", "closed_loop", "pipeline", "report", "figures", "cdr"),
+    "dicycle_analysis": ("bags", "spectrum", "resonance", "closed_loop", "pipeline", "report", "figures", "cdr",
+                         "imu_kalman", "log_convert"),
+    "dicycle_cli": ("messages",),                    # graph_verbs.py, bag_verbs.py, main.py: the command (ROS)
     "dicycle_batch": ("engine", "sweep"),            # bag.py: rclpy serialisation (ROS)
 }
 NODES = {
@@ -42,7 +44,8 @@ def modules_of(package):
 
 
 def test_every_module_is_either_pure_or_a_node_or_named_glue():
-    glue = {"dicycle_common": {"ros_params", "executors", "node_main", "output_gate"}, "dicycle_batch": {"bag"}}
+    glue = {"dicycle_common": {"ros_params", "executors", "node_main", "output_gate"}, "dicycle_batch": {"bag"},
+            "dicycle_cli": {"graph_verbs", "bag_verbs", "main"}}
     for package in PURE:
         listed = set(PURE[package]) | set(NODES.get(package, ())) | glue.get(package, set())
         assert set(modules_of(package)) == listed, package

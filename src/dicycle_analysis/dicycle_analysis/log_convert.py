@@ -29,6 +29,7 @@ import numpy as np
 from dicycle_plant.params import GRAVITY
 
 from .bags import BagError, BagWriter
+from .cdr import serialize
 
 COLUMNS = ("t", "angle", "rate", "ax", "ay", "az", "gx", "gy", "gz")
 ALIASES = {"time": "t", "stamp": "t", "timestamp": "t", "pitch": "angle", "theta": "angle", "tilt": "angle",
@@ -227,8 +228,7 @@ def convert_log(text: str, out_path, fmt: LogFormat = LogFormat(), topic: str = 
                 storage: str = "mcap", epoch: float = 0.0) -> int:
     """Write the log as a rosbag2 bag of sensor_msgs/Imu on topic; epoch [s] is added to every
     stamp (a log's time from 0 then shows as a date in viewers). Returns the message count."""
-    from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import Imu
+    from sensor_msgs.msg import Imu      # the class's field table only: cdr writes the bytes, without rclpy
 
     if not (math.isfinite(epoch) and epoch >= 0.0):
         raise LogError(f"epoch must be >= 0 [s], got {epoch!r}")
@@ -251,7 +251,7 @@ def convert_log(text: str, out_path, fmt: LogFormat = LogFormat(), topic: str = 
                 msg.angular_velocity_covariance = rate_cov
                 msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(v) for v in a)
                 msg.linear_acceleration_covariance = accel_cov
-                bag.write(topic, serialize_message(msg), stamp_ns=stamp)
+                bag.write(topic, serialize(msg), stamp_ns=stamp)
                 count += 1
     except BagError as err:
         raise LogError(str(err)) from err

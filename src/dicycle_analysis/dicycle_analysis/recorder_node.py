@@ -28,6 +28,7 @@ from .bags import message_class as get_message
 from .bags import BEST_EFFORT_TOPICS, DICYCLE_TOPICS, BagError, BagWriter
 
 DRAIN = 0.3   # after a stop signal, close once nothing arrived for this long [s]
+DRAIN_MAX = 2.0   # ... or this long after the signal, whatever still arrives [s]
 
 PARAMETERS = {
     "bag_path": (str, "", "folder of the new bag (must not exist)", None, None),
@@ -123,8 +124,12 @@ class RecorderNode(Node):
 
 def drained(node: RecorderNode, stop) -> bool:
     """After SIGINT/SIGTERM the recorder goes on until nothing arrived for DRAIN s, then ends
-    (and closes the bag)."""
-    return bool(stop) and time.monotonic() - max(stop.at, node.last_write) > DRAIN
+    (and closes the bag); at most DRAIN_MAX s, for a graph that goes on publishing (Ctrl-C on
+    `dicycle bag record` of a live graph)."""
+    if not stop:
+        return False
+    now = time.monotonic()
+    return now - max(stop.at, node.last_write) > DRAIN or now - stop.at > DRAIN_MAX
 
 
 main = node_main(RecorderNode, "recorder", until=drained, stop_at_once=False, close=RecorderNode.close)

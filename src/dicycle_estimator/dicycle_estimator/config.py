@@ -62,8 +62,9 @@ ESTIMATOR_PARAMETERS = {
     "norm_gate": (float, "m/s^2", "skip the accelerometer update when ||a| - g| exceeds this", 0.001, 100.0),
     "nis_gate": (float, "-", "skip the accelerometer update when its NIS exceeds this", 0.1, 1e6),
     "adaptive_window": (float, "s", "time constant of the adaptive R, 0 = sensor-model R only", 0.0, 3600.0),
-    "knock_angular_accel": (float, "rad/s^2", "a gyro step beyond this times the sample period (plus 5 rms steps) "
-                            "is a knock: integrated as the last plausible rate, 0 = no knock check", 0.0, 1e6),
+    "knock_angular_accel": (float, "rad/s^2", "IMU-only Kalman: a gyro step beyond this times the sample period "
+                            "(plus 5 rms steps) is a knock: integrated as the last plausible rate, 0 = no knock "
+                            "check", 0.0, 1e6),
     "vehicle_accel_std": (float, "m/s^2", "IMU-only Kalman: stationary std of the vehicle's forward acceleration "
                           "(its Ornstein-Uhlenbeck state)", 0.001, 100.0),
     "vehicle_accel_tau": (float, "s", "IMU-only Kalman: correlation time of that acceleration", 0.01, 100.0),

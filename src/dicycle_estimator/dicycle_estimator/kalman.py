@@ -52,7 +52,9 @@ datasheet noise's, so a vibrating gyro is judged by its own spread). During such
 filter predicts with the last plausible rate omega_ref and adds the burst's increment
 ((omega_k - omega_ref) dt)^2 to the tilt variance: if the rotation was real after all, the
 accelerometer corrects it at once; if it was a knock, nothing was integrated and neither tilt
-nor bias is dragged. A burst longer than KNOCK_MAX_DURATION is taken as real motion.
+nor bias is dragged. A burst longer than KNOCK_MAX_DURATION is taken as real motion. The
+encoder-aided filter does not check: the motor's step torque on the frame is a real rate step
+beyond any such bound (a 99 N·m start, test_graph's push-back test, fell with the check on).
 """
 from __future__ import annotations
 
@@ -310,7 +312,7 @@ class TiltKalman:
     def _knock_checked(self, gyro_rate: float, dt: float) -> float:
         """The rate to integrate: the gyro's, or during a knock the last plausible one (module docstring)."""
         step = self.gates.knock_angular_accel
-        if step == 0.0 or self._plausible_rate is None:
+        if step == 0.0 or self._plausible_rate is None or self.odometry:
             self._plausible_rate = gyro_rate
             return gyro_rate
         excess = gyro_rate - self._plausible_rate

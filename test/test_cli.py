@@ -1,0 +1,211 @@
+"""The dicycle command (issue 16, point 1): every verb against a running node graph over real
+DDS, with ros2cli's output shapes."""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import rclpy
+import yaml
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from std_msgs.msg import String
+
+from conftest import ROOT, SHARED
+from ros_helpers import drain, spin_until
+from dicycle_analysis.bags import BagWriter
+
+DICYCLE = os.path.join(ROOT, "install", "dicycle_cli", "bin", "dicycle")
+GRAPH = os.path.join(ROOT, "scripts", "graph.py")
+
+
+def cli(*args, timeout=60, check=True):
+    out = subprocess.run([DICYCLE, *args], capture_output=True, text=True, timeout=timeout)
+    if check:
+        assert out.returncode == 0, (args, out.stdout, out.stderr)
+    return out
+
+
+@pytest.fixture(scope="module")
+def graph(tmp_path_factory):
+    """The node graph in realtime mode (100 Hz, 120 s): plant, IMUs, estimator, controller."""
+    run = tmp_path_factory.mktemp("cli_graph")
+    proc = subprocess.Popen([sys.executable, GRAPH, "--mode", "realtime", "--duration", "120", "--run-dir", str(run / "run")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    rclpy.init()
+    node = Node("cli_test_watcher")
+    states = []
+    from dicycle_msgs.msg import PlantState
+    node.create_subscription(PlantState, "/state", states.append, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        assert spin_until(node, lambda: len(states) >= 10 or proc.poll() is not None, timeout=60.0), "no state"
+        assert proc.poll() is None, proc.communicate()[0]
+        node.states = states
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+
+
+def test_topic_list_with_and_without_types(graph):
+    plain = cli("topic", "list").stdout.splitlines()
+    assert "/state" in plain and "/tilt" in plain and "/wheel_torque" in plain
+    typed = cli("topic", "list", "-t").stdout.splitlines()
+    assert "/state [dicycle_msgs/msg/PlantState]" in typed
+    assert "/tilt [dicycle_msgs/msg/TiltEstimate]" in typed
+
+
+def test_topic_echo_once_and_one_field(graph):
+    out = cli("topic", "echo", "/state", "--once").stdout
+    doc = yaml.safe_load(out.split("\n---")[0])
+    assert out.rstrip().endswith("---") and doc["model"] == "full" and isinstance(doc["pitch"], float)
+    assert doc["header"]["stamp"]["sec"] >= 0
+    field = cli("topic", "echo", "/state", "--once", "--field", "header.frame_id").stdout.strip().splitlines()
+    assert field[-1] == "---" and len(field) == 2
+    missing = cli("topic", "echo", "/no_such_topic", "--once", "--timeout", "1", check=False)
+    assert missing.returncode == 1 and "not on the graph" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_topic_hz_reads_the_plants_rate(graph):
+    out = cli("topic", "hz", "/state", "--duration", "4").stdout
+    rates = [float(m) for m in re.findall(r"average rate: ([0-9.]+)", out)]
+    assert rates and rates[-1] == pytest.approx(100.0, rel=0.05), out
+    assert re.search(r"\tmin: [0-9.]+s max: [0-9.]+s std dev: [0-9.]+s window: \d+", out)
+
+
+def test_topic_info_counts_and_verbose_qos(graph):
+    out = cli("topic", "info", "/state").stdout.splitlines()
+    assert out[0] == "Type: dicycle_msgs/msg/PlantState" and out[1] == "Publisher count: 1"
+    assert int(out[2].split(": ")[1]) >= 2                 # the frame and rider IMUs (and this test) read it
+    verbose = cli("topic", "info", "/state", "-v").stdout
+    assert "Node name: plant" in verbose and "Endpoint type: PUBLISHER" in verbose
+    assert "Node name: frame_imu" in verbose and "Endpoint type: SUBSCRIPTION" in verbose
+    assert "  Reliability: RELIABLE" in verbose and "  History (Depth): " in verbose
+    unknown = cli("topic", "info", "/nope", check=False)
+    assert unknown.returncode == 1 and "Unknown topic '/nope'" in unknown.stderr
+
+
+def test_topic_pub_reaches_a_subscriber_and_bad_values_are_refused(graph):
+    got = []
+    graph.create_subscription(String, "/cli_pub_test", got.append, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    proc = subprocess.Popen([DICYCLE, "topic", "pub", "/cli_pub_test", "std_msgs/msg/String", "{data: hello}",
+                             "-r", "20", "-t", "3", "-w", "1"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert spin_until(graph, lambda: proc.poll() is not None, timeout=60.0)
+    drain(graph, lambda: len(got), quiet=0.5)
+    out, err = proc.communicate()
+    assert proc.returncode == 0, err
+    assert [m.data for m in got] == ["hello"] * 3
+    assert out.startswith("publisher: beginning loop") and "publishing #3: std_msgs.msg.String(data='hello')" in out
+    bad = cli("topic", "pub", "/cli_pub_test", "std_msgs/msg/String", "{data: 1}", "-1", check=False)
+    assert bad.returncode == 1 and "field 'data' (string) takes a string" in bad.stderr
+    unknown = cli("topic", "pub", "/x", "std_msgs/msg/Strin", "", "-1", check=False)
+    assert unknown.returncode == 1 and "unknown msg type" in unknown.stderr
+
+
+def test_node_list_and_info(graph):
+    nodes = cli("node", "list").stdout.splitlines()
+    assert {"/plant", "/controller", "/estimator"} <= set(nodes)
+    assert not any(n.rsplit("/", 1)[-1].startswith("_") for n in nodes)      # the CLI's own node is hidden
+    info = cli("node", "info", "/plant").stdout.splitlines()
+    assert info[0] == "/plant" and "  Publishers:" in info and "    /state: dicycle_msgs/msg/PlantState" in info
+    assert "  Subscribers:" in info and "  Service Servers:" in info
+    missing = cli("node", "info", "/nobody", check=False)
+    assert missing.returncode == 1 and "Unable to find node '/nobody'" in missing.stderr
+
+
+def test_param_list_get_set_and_dump(graph):
+    names = [n.strip() for n in cli("param", "list", "/controller").stdout.splitlines()]
+    assert "k1" in names and "k3" in names and "use_sim_time" in names
+    k3 = cli("param", "get", "/controller", "k3").stdout.strip()
+    assert k3.startswith("Double value is: ")
+    value = float(k3.split(": ")[1]) + 1.0
+    assert cli("param", "set", "/controller", "k3", repr(value)).stdout.strip() == "Set parameter successful"
+    assert cli("param", "get", "/controller", "k3").stdout.strip() == f"Double value is: {value}"
+    refused = cli("param", "set", "/controller", "k3", "-1000000000.0", check=False)
+    assert refused.returncode == 1 and refused.stdout.startswith("Setting parameter failed: ")
+    dump = yaml.safe_load(cli("param", "dump", "/controller").stdout)
+    assert dump["/controller"]["ros__parameters"]["k3"] == value
+    assert cli("param", "get", "/controller", "no_such").stdout.strip() == "Parameter not set."
+    gone = cli("param", "list", "/nobody", check=False)
+    assert gone.returncode == 1 and "Node not found: /nobody" in gone.stderr
+
+
+def test_service_list_and_call(graph):
+    services = cli("service", "list", "-t").stdout.splitlines()
+    assert "/controller/set_power [std_srvs/srv/SetBool]" in services
+    assert "/plant/get_parameters [rcl_interfaces/srv/GetParameters]" in services
+    out = cli("service", "call", "/controller/set_power", "std_srvs/srv/SetBool", "{data: true}").stdout
+    assert "requester: making request: std_srvs.srv.SetBool_Request(data=True)" in out
+    assert "response:\nstd_srvs.srv.SetBool_Response(success=" in out
+
+
+def test_bag_record_info_and_play(graph, tmp_path):
+    bag = tmp_path / "rec"
+    readers = graph.count_subscribers("/state")
+    rec = subprocess.Popen([DICYCLE, "bag", "record", "/state", "/tilt", "-o", str(bag)], stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    # the recorder is a reader of /state, then 2 s of states go by
+    assert spin_until(graph, lambda: graph.count_subscribers("/state") > readers, timeout=30.0)
+    seen = len(graph.states)
+    assert spin_until(graph, lambda: len(graph.states) >= seen + 200, timeout=30.0)
+    os.killpg(rec.pid, signal.SIGINT)
+    assert rec.wait(timeout=30) in (0, 130), rec.communicate()[0]
+    info = cli("bag", "info", str(bag)).stdout
+    counts = dict(re.findall(r"Topic: (/\w+) \| Type: \S+ \| Count: (\d+)", info))
+    assert int(counts["/state"]) >= 150 and int(counts["/tilt"]) >= 150, info
+    assert re.search(r"Storage id:\s+mcap", info) and re.search(r"Messages:\s+\d+", info)
+    # play: a bag of its own topic, so the replay does not mix with the live graph
+    play_bag = tmp_path / "play"
+    with BagWriter(play_bag, "mcap") as w:
+        w.add_topic("/cli_play", "std_msgs/msg/String")
+        for k in range(5):
+            w.write("/cli_play", serialize_message(String(data=f"m{k}")), stamp_ns=k * 100_000_000)
+    got = []
+    graph.create_subscription(String, "/cli_play", got.append, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    play = subprocess.Popen([DICYCLE, "bag", "play", str(play_bag), "-r", "5"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    assert spin_until(graph, lambda: play.poll() is not None, timeout=60.0)
+    drain(graph, lambda: len(got), quiet=0.5)
+    assert play.returncode == 0, play.communicate()[0]
+    assert [m.data for m in got] == [f"m{k}" for k in range(5)]
+    none = cli("bag", "record", check=False)
+    assert none.returncode == 1 and "give the topics to record" in none.stderr
+
+
+def test_bag_convert_a_ros1_bag_then_its_info(tmp_path):
+    src = Path(SHARED) / "outside_data" / "imu_tools_sparkfun_razor.bag"
+    if not src.exists():
+        pytest.skip("shared/outside_data not present")
+    out = cli("bag", "convert", str(src), str(tmp_path / "razor")).stdout
+    assert "converted" in out
+    info = cli("bag", "info", str(tmp_path / "razor")).stdout
+    assert "Topic: /imu/data_raw | Type: sensor_msgs/msg/Imu | Count: 2144 | Serialization Format: cdr" in info
+    again = cli("bag", "convert", str(src), str(tmp_path / "razor"), check=False)
+    assert again.returncode == 1 and "already exists" in again.stderr
+    ros1 = cli("bag", "info", str(src), check=False)
+    assert ros1.returncode == 1 and "is a ROS 1 bag" in ros1.stderr
+
+
+def test_run_is_the_graph_launcher_and_scripts_dicycle_needs_no_sourcing(tmp_path):
+    out = cli("run", "--help").stdout
+    assert "Start the dicycle closed-loop node graph" in out
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("AMENT", "COLCON", "PYTHONPATH", "VIRTUAL_ENV"))}
+    env["PATH"] = "/usr/bin:/bin"
+    wrapped = subprocess.run([os.path.join(ROOT, "scripts", "dicycle"), "bag", "info", str(tmp_path / "none")],
+                             capture_output=True, text=True, timeout=300, env=env)
+    assert wrapped.returncode == 1 and "not a rosbag2 bag" in wrapped.stderr, wrapped.stderr
+    usage = cli("topic", check=False)
+    assert usage.returncode == 2 and "usage: dicycle topic" in usage.stderr
