@@ -99,6 +99,7 @@ LAYERS = {   # package: the dicycle packages it may import (docs/architecture.md
     "dicycle_analysis": {"dicycle_common", "dicycle_msgs", "dicycle_plant", "dicycle_estimator"},
     "dicycle_batch": {"dicycle_common", "dicycle_msgs", "dicycle_plant", "dicycle_estimator", "dicycle_controller",
                       "dicycle_analysis"},
+    "dicycle_cli": {"dicycle_common", "dicycle_msgs", "dicycle_analysis"},
 }
 
 

@@ -176,17 +176,11 @@ def topic_info(g: GraphNode, topic: str, verbose: bool) -> None:
     _out(f"Type: {', '.join(types)}")
     if verbose:
         _out()
-    _out(f"Publisher count: {len(pubs)}")
-    if verbose:
-        _out()
-        for p in pubs:
-            for line in _endpoint(p):
-                _out(line)
-    _out(f"Subscription count: {len(subs)}")
-    if verbose:
-        _out()
-        for s in subs:
-            for line in _endpoint(s):
+    for title, endpoints in (("Publisher count", pubs), ("Subscription count", subs)):
+        _out(f"{title}: {len(endpoints)}")
+        if verbose:
+            _out()
+            for line in (line for e in endpoints for line in _endpoint(e)):
                 _out(line)
 
 
