@@ -175,7 +175,7 @@ def test_bag_record_info_and_play(graph, tmp_path):
             w.write("/cli_play", serialize_message(String(data=f"m{k}")), stamp_ns=k * 100_000_000)
     got = []
     graph.create_subscription(String, "/cli_play", got.append, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-    play = subprocess.Popen([DICYCLE, "bag", "play", str(play_bag), "-r", "5"], stdout=subprocess.PIPE,
+    play = subprocess.Popen([DICYCLE, "bag", "play", str(play_bag), "-r", "5", "--wait-for-subscribers", "1"], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     assert spin_until(graph, lambda: play.poll() is not None, timeout=60.0)
     drain(graph, lambda: len(got), quiet=0.5)

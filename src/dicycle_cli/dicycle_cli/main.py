@@ -88,8 +88,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--topics", nargs="+")
     b.add_argument("--start-offset", type=float, default=0.0)
     b.add_argument("--playback-duration", type=float)
-    b.add_argument("--wait-for-subscribers", type=int, default=1,
-                   help="matched readers each topic needs before the start (the player's; ros2 has none), 0 = at once")
+    b.add_argument("--wait-for-subscribers", type=int, default=0,
+                   help="matched readers each topic that has readers needs before the start (the player's own "
+                        "default is 1; ros2 bag play starts at once, and so does this by default)")
     b = bag.add_parser("record")
     b.add_argument("topics", nargs="*")
     b.add_argument("-a", "--all", action="store_true", help="every dicycle topic")
