@@ -499,6 +499,22 @@ def start_up_timeline(launcher: dict, plant: dict) -> dict:
     return spans
 
 
+def run_label(args, default: str = "graph") -> str:
+    """A run folder's name after what the command line changed: 'rider=G_k3=30.0_bump' for
+    -p plant.rider:=G -p controller.k3:=30.0 -p plant.terrain:=bump; `default` when nothing."""
+    parts = []
+    for override in args.p or ():
+        key, _, value = override.partition(":=")
+        name = key.rsplit(".", 1)[-1]
+        parts.append(value if name == "terrain" else f"{name}={value}")
+    if args.mode == "realtime":
+        parts.append(args.mode)
+    if args.engine != "graph":
+        parts.append(args.engine)
+    label = "_".join(parts) or default
+    return "".join(c if c.isalnum() or c in "=._+-" else "-" for c in label)[:80]
+
+
 def run_summary(run_dir: str, outcome: Outcome, nodes, wall: float, stop: Stop, args, argv) -> dict:
     summary = {"verdict": outcome.kind, "verdict_line": outcome.line, "exit_code": outcome.exit_code,
                "nodes": [n.name for n in nodes], "engine": args.engine, "single_process": args.single_process,
@@ -510,9 +526,10 @@ def run_summary(run_dir: str, outcome: Outcome, nodes, wall: float, stop: Stop, 
     csv_path = os.path.join(run_dir, "state.csv")
     if os.path.exists(csv_path):
         try:
-            from dicycle_common.summary import SETTLE_BAND_DEG, summarize
+            from dicycle_common.summary import SETTLE_BAND_DEG, SUMMARY_KEYS, summarize
             summary["state"] = summarize(csv_path)
             summary["state"]["settle_band_deg"] = SETTLE_BAND_DEG
+            summary["state_keys"] = {k: {"unit": u, "definition": d} for k, (u, d) in SUMMARY_KEYS.items()}
         except (ImportError, ValueError) as err:
             summary["state"] = {"error": str(err)}
     return summary
@@ -542,6 +559,9 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--token", type=int, help="the commander token (default: a random one per run); "
                         "give the same one to every launcher of a graph split over hosts")
     parser.add_argument("-p", action="append", default=[], metavar="NODE.NAME:=VALUE")
+    parser.add_argument("--run-label", default="graph",
+                        help="without --run-dir: runs/<time>-<what -p, --mode and --engine changed>, or this label")
+    parser.add_argument("--print-run-dir", action="store_true", help="print the run folder it would use, and exit")
     return parser
 
 
@@ -577,7 +597,10 @@ def main(argv=None) -> int:
     except ValueError as err:
         parser.error(str(err))
     nodes = [n for n in NODES if n.name not in args.without] + [n for n in OPTIONAL if n.name in args.extra]
-    run_dir = args.run_dir or os.path.join(ROOT, "runs", time.strftime("%Y%m%d-%H%M%S") + "-graph")
+    run_dir = args.run_dir or os.path.join(ROOT, "runs", time.strftime("%Y%m%d-%H%M%S") + "-" + run_label(args, args.run_label))
+    if args.print_run_dir:
+        print(run_dir)
+        return 0
     os.makedirs(run_dir, exist_ok=True)
     try:
         doc = effective_parameters(args.params, args, nodes)

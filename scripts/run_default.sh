@@ -4,14 +4,15 @@
 # frame and rider IMUs; Kalman tilt estimator; the paper's balance law under the Segway rules)
 # in lockstep for 20 s of simulated time, then a summary of the run.
 #   scripts/run_default.sh [graph.py options, e.g. -p plant.terrain:=bump --duration 30]
-# Output: runs/<time>-default/ with state.csv, summary.json, params.yaml and one log per node.
+# Output: runs/<time>-default/ (or runs/<time>-<what the options changed>, e.g. -rider=G_k3=30.0)
+# with state.csv, summary.json, params.yaml and one log per node.
 # Exit code: the run's verdict (docs/verdicts.md).
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$ROOT/scripts/setup.sh"
 source "$ROOT/scripts/env.sh"
 
-RUN="$ROOT/runs/$(date +%Y%m%d-%H%M%S)-default"
+RUN=$(python "$ROOT/scripts/graph.py" --print-run-dir --run-label default "$@")
 code=0
 python "$ROOT/scripts/graph.py" --run-dir "$RUN" --state-csv "$@" || code=$?
 if [ -s "$RUN/state.csv" ]; then

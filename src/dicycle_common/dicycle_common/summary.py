@@ -10,6 +10,22 @@ CSV_FIELDS = ("t", "x", "x_dot", "pitch", "pitch_rate", "rider_angle", "phi_dot"
               "ground_height", "wheel_torque", "energy")
 
 
+# every key of summarize(): (unit, definition); summary.json carries them as "state_keys" and
+# the terminal summary prints them beside the values
+SUMMARY_KEYS = {
+    "samples": ("-", "state rows in state.csv (one per control period)"),
+    "duration_s": ("s", "simulated time from the first row to the last"),
+    "initial_pitch_deg": ("deg", "frame pitch at the first row"),
+    "peak_abs_pitch_deg": ("deg", "largest |frame pitch| of the run"),
+    "settling_time_s": ("s", f"last time |frame pitch| left +-{SETTLE_BAND_DEG} deg; null if it ends outside"),
+    "final_pitch_deg": ("deg", "frame pitch at the last row"),
+    "final_speed_m_s": ("m/s", "wheel-centre speed at the last row"),
+    "distance_m": ("m", "wheel-centre travel from the first row to the last"),
+    "peak_abs_wheel_torque_Nm": ("N*m", "largest |wheel torque| applied"),
+    "settle_band_deg": ("deg", "the band settling_time_s uses"),
+}
+
+
 class StateCsvWriter:
     """Writes one row per PlantState stamp (a re-sent state is written once); flushed per row
     so a killed run keeps what it wrote."""
@@ -71,7 +87,8 @@ def main(argv=None) -> int:
     for key, value in summarize(argv[0]).items():
         if isinstance(value, float):
             value = f"{value:.4g}"
-        print(f"  {key:28s} {value}")
+        unit, meaning = SUMMARY_KEYS[key]
+        print(f"  {key:28s} {str(value):>10s} {unit:4s} {meaning}")
     return 0
 
 

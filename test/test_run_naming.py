@@ -1,0 +1,47 @@
+"""Runs a person can read (issue 16, point 3): run folders named after what the command line
+changed, and summary keys with their units and definitions."""
+from __future__ import annotations
+
+import csv
+import os
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+from dicycle_common.summary import CSV_FIELDS, SUMMARY_KEYS, main as summary_main, summarize
+
+GRAPH = os.path.join(ROOT, "scripts", "graph.py")
+
+
+@pytest.mark.parametrize("argv, label", [
+    ([], "default"),
+    (["-p", "plant.rider:=G", "-p", "controller.k3:=30.0"], "rider=G_k3=30.0"),
+    (["-p", "plant.terrain:=bump"], "bump"),
+    (["--mode", "realtime"], "realtime"),
+    (["--engine", "batch", "-p", "plant.rider_schedule:=0:0, 2:1.0"], "rider_schedule=0-0--2-1.0_batch"),
+])
+def test_a_run_folder_says_what_the_command_line_changed(argv, label):
+    out = subprocess.run([sys.executable, GRAPH, "--print-run-dir", "--run-label", "default", *argv],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    folder = out.stdout.strip()
+    assert os.path.dirname(folder) == os.path.join(ROOT, "runs")
+    assert os.path.basename(folder).split("-", 2)[2] == label
+    assert not os.path.exists(folder)                    # printing it made nothing
+
+
+def test_every_summary_key_has_a_unit_and_a_definition(tmp_path, capsys):
+    path = tmp_path / "state.csv"
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_FIELDS)
+        for k in range(5):
+            w.writerow([k * 0.01, 0.1 * k, 1.0, 0.01, 0.0, 0.0, 0.0, 0.0, 2.0, 1.0])
+    keys = set(summarize(str(path))) | {"settle_band_deg"}
+    assert keys == set(SUMMARY_KEYS)
+    assert all(unit and meaning for unit, meaning in SUMMARY_KEYS.values())
+    summary_main([str(path)])
+    lines = capsys.readouterr().out.splitlines()
+    assert any(line.split()[:3] == ["distance_m", "0.4", "m"] for line in lines), lines
