@@ -1,0 +1,86 @@
+"""The README cannot drift from the code (issue 16, point 4, in part): every script a README
+command names exists (the shell wrappers executable), and every long flag it gives that script
+is one the script's --help lists; every `dicycle` command line parses. Running each command is
+left to the tests of what it does (and to the how-to commands run by hand, README)."""
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+README = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+WRAPS = {"run_default.sh": "graph.py", "run_graph.sh": "graph.py", "run_experiment.sh": "experiment.py",
+         "run_protocol.sh": "protocol.py", "run_analyse.sh": "analyse.py"}
+NO_FLAGS = {"setup.sh", "test.sh", "env.sh", "network.py"}
+
+
+def code_spans():
+    """The text of every fenced block line and inline code span of the README."""
+    blocks = re.findall(r"```(?:bash)?\n(.*?)```", README, flags=re.S)
+    lines = [ln for b in blocks for ln in b.splitlines()]
+    inline = re.findall(r"`([^`\n]+)`", re.sub(r"```.*?```", "", README, flags=re.S))
+    return lines + inline
+
+
+def script_uses():
+    """(script name, [long flags]) for each README command that runs a project script."""
+    uses = []
+    for text in code_spans():
+        for part in re.split(r"&&|;|\|", text.split("  #")[0]):
+            m = re.search(r"scripts/([a-z_]+\.(?:py|sh))((?:\s+[^\s].*)?)$", part.strip())
+            if m:
+                flags = re.findall(r"(?<![\w-])(--[a-z][a-z0-9-]*)", m.group(2) or "")
+                uses.append((m.group(1), sorted(set(flags))))
+    return uses
+
+
+USES = script_uses()
+
+
+def test_the_readme_names_scripts_at_all():
+    assert len(USES) > 40 and {"graph.py", "analyse.py", "log_to_bag.py", "bench_cli.sh"} <= {s for s, _ in USES}
+
+
+@pytest.mark.parametrize("script", sorted({s for s, _ in USES}))
+def test_every_script_the_readme_names_exists_and_takes_its_flags(script):
+    path = os.path.join(ROOT, "scripts", script)
+    assert os.path.isfile(path), f"README names scripts/{script}, which does not exist"
+    if script.endswith(".sh") and script != "env.sh":
+        assert os.access(path, os.X_OK), f"scripts/{script} is not executable"
+    flags = sorted({f for s, fs in USES if s == script for f in fs})
+    if not flags or script in NO_FLAGS:
+        return
+    target = WRAPS.get(script, script.replace(".sh", ".py") if script.startswith("bench_") else script)
+    out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", target), "--help"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    missing = [f for f in flags if f not in out.stdout]
+    assert not missing, f"README gives scripts/{script} {missing}, which scripts/{target} --help does not list"
+
+
+def dicycle_lines():
+    lines = []
+    for text in code_spans():
+        for part in re.split(r"&&|;", text.split("  #")[0]):
+            part = part.strip()
+            if re.match(r"(scripts/)?dicycle (topic|node|param|service|bag|run)\b", part):
+                lines.append(part.split("dicycle ", 1)[1])
+    return lines
+
+
+@pytest.mark.parametrize("line", sorted(set(dicycle_lines())))
+def test_every_dicycle_command_in_the_readme_parses(line):
+    from dicycle_cli.main import _parser
+    argv = shlex.split(line)
+    if argv[0] == "run":
+        return                                     # graph.py's own flags: checked above
+    try:
+        _parser().parse_args(argv)
+    except SystemExit as err:                      # argparse's way of refusing
+        pytest.fail(f"README's `dicycle {line}` does not parse (exit {err.code})")
