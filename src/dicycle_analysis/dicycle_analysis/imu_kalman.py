@@ -21,7 +21,7 @@ from dataclasses import replace
 import numpy as np
 
 from dicycle_estimator.imu import ImuConfig
-from dicycle_estimator.kalman import TiltKalman, noise_from_imu
+from dicycle_estimator.kalman import TiltKalman, noise_for_rate
 from dicycle_estimator.tracker import NS, TiltTracker
 from dicycle_plant.params import GRAVITY
 
@@ -72,7 +72,7 @@ def still_period(t: np.ndarray, f: np.ndarray, rate: np.ndarray):
 def recording_noise(t: np.ndarray, f: np.ndarray, rate: np.ndarray):
     """(KalmanNoise, description dict) for a recording (see the module docstring)."""
     period = float(np.median(np.diff(t)))
-    model = noise_from_imu(ImuConfig(rate=min(10000.0, max(1.0, 1.0 / period))))
+    model = noise_for_rate(ImuConfig())(period)
     still = still_period(t, f, rate)
     info = {"rate_hz": 1.0 / period, "still_period_s": None}
     if still is None:

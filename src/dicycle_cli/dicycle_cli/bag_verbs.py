@@ -67,14 +67,10 @@ def bag_info(path: str) -> dict:
 
 
 def executable(package: str, name: str) -> str:
-    """The installed node executable (install/PKG/lib/PKG/NAME) of the workspace on AMENT_PREFIX_PATH."""
+    """The installed node executable (PREFIX/lib/PKG/NAME) on AMENT_PREFIX_PATH, as ros2 run finds it
+    (scripts/env.sh puts each install/PKG there)."""
     for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
         candidate = Path(prefix) / "lib" / package / name
-        if candidate.is_file():
-            return str(candidate)
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        candidate = parent / "install" / package / "lib" / package / name
         if candidate.is_file():
             return str(candidate)
     raise CliError(f"cannot find the {package} {name} executable: run scripts/setup.sh and source scripts/env.sh")

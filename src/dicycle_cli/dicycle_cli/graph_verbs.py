@@ -120,13 +120,13 @@ def topic_echo(g: GraphNode, topic: str, type_name: str | None, once: bool, fiel
         rclpy.spin_once(g.node, timeout_sec=0.1)
 
 
-def hz_line(stamps) -> str:
-    """ros2 topic hz's two lines for the arrival times [s] in the window."""
+def hz_line(stamps):
+    """(rate [Hz], ros2 topic hz's two lines) for the arrival times [s] in the window."""
     gaps = [b - a for a, b in zip(stamps, list(stamps)[1:])]
     mean = sum(gaps) / len(gaps)
     std = statistics.pstdev(gaps)
-    return (f"average rate: {1.0 / mean:.3f}\n\tmin: {min(gaps):.3f}s max: {max(gaps):.3f}s "
-            f"std dev: {std:.5f}s window: {len(stamps)}")
+    return 1.0 / mean, (f"average rate: {1.0 / mean:.3f}\n\tmin: {min(gaps):.3f}s max: {max(gaps):.3f}s "
+                        f"std dev: {std:.5f}s window: {len(stamps)}")
 
 
 def topic_hz(g: GraphNode, topic: str, window: int, duration: float | None) -> list:
@@ -142,9 +142,9 @@ def topic_hz(g: GraphNode, topic: str, window: int, duration: float | None) -> l
         if time.monotonic() >= next_print:
             next_print += 1.0
             if len(stamps) >= 2:
-                line = hz_line(stamps)
-                rates.append(float(line.split()[2]))
-                _out(line)
+                rate, lines = hz_line(stamps)
+                rates.append(rate)
+                _out(lines)
             else:
                 _out("no new messages")
     return rates

@@ -33,9 +33,9 @@ through z = theta - a/g. A vehicle whose speed stays bounded cannot accelerate o
 long, so a slow change of z is tilt and a fast one is acceleration; the gyro says which. When the
 IMU is still (gyro and z varying by no more than their noise for STILL_TIME) the filter also
 measures a = 0, so a parked vehicle's tilt does not wander with the gyro's bias walk. Measured in
-scripts/bench_estimator.py (seed 1, 100 Hz): tilt RMS 0.47 / 0.67 / 1.47 deg on the flat, bump
+scripts/bench_estimator.py (seed 1, 100 Hz): tilt RMS 0.47 / 0.66 / 1.47 deg on the flat, bump
 and rapid-stop rides against 1.05 / 0.84 / 2.38 deg before; lowest of the IMU-only filters there,
-in 32 of 64 cells over seeds 1-8 (a large turn-on bias is learned slowly; docs/sensors.md).
+in 33 of 64 cells over seeds 1-8 (a large turn-on bias is learned slowly; docs/sensors.md).
 
 Two gates reject accelerometer updates: |f| - g beyond ``norm_gate``, and
 an innovation whose normalised square exceeds ``nis_gate`` (chi-square, 1 dof). A gated sample
@@ -59,7 +59,7 @@ beyond any such bound (a 99 N·m start, test_graph's push-back test, fell with t
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -81,7 +81,7 @@ KNOCK_MAX_DURATION = 0.5  # a rate burst longer than this [s] is real motion, no
 @dataclass(frozen=True)
 class KalmanNoise:
     """Noise model of the filter, derived from an ImuConfig by :func:`noise_from_imu` (or from
-    a recording's still period, dicycle_analysis.imu_noise)."""
+    a recording's still period, dicycle_analysis.imu_kalman)."""
 
     gyro_psd: float            # S_gyro, white rate noise as integrated [(rad/s)^2·s]
     gyro_var: float            # per-sample variance of one gyro reading [(rad/s)^2]
@@ -169,8 +169,8 @@ class Odometry:
 class VehicleAcceleration:
     """The IMU-only filter's model of the vehicle's forward acceleration: Ornstein-Uhlenbeck,
     a' = -a / tau + w, stationary std ``std``. Defaults: a ridden two-wheeler changes speed by
-    about 1 m/s over about 1 s (the benchmark rides' speed schedules; scripts/bench_estimator.py
-    shows the RMS is flat within 0.1 deg for std 0.5-2 m/s^2 and tau 0.5-2 s)."""
+    about 1 m/s over about 1 s (the benchmark rides' speed schedules); of the std 0.2-1 m/s^2 and
+    tau 0.5-5 s tried over 8 seeds these did best, which is not an optimum (docs/sensors.md)."""
 
     std: float = 1.0           # [m/s^2]
     tau: float = 1.0           # correlation time [s]
@@ -305,7 +305,8 @@ class TiltKalman:
         period = self.noise.period
         if self.noise_for_period is None or period is None or abs(self._mean_dt - period) <= 0.25 * period:
             return
-        self.rate_mismatch = (self.rate_mismatch or (period,))[:1] + (self._mean_dt,)
+        configured = self.rate_mismatch[0] if self.rate_mismatch else period
+        self.rate_mismatch = (configured, self._mean_dt)
         self.noise = self.noise_for_period(self._mean_dt)
         self._transition_dt = None
 
@@ -348,11 +349,11 @@ class TiltKalman:
         self._angular_accel = 0.0 if self._previous_rate is None else (gyro_rate - self._previous_rate) / dt
         self._previous_rate = gyro_rate
 
-    def _still_update(self, f, r_sensor: float):
-        """A still IMU (gyro and accelerometer tilt both varying by no more than their noise over
-        STILL_WINDOW) is not accelerating: the measurement a = 0 (module docstring)."""
+    def _still_update(self, z: float, r_sensor: float):
+        """A still IMU (gyro and accelerometer tilt z [rad] both varying by no more than their
+        noise over STILL_WINDOW) is not accelerating: the measurement a = 0 (module docstring)."""
         lam = min(1.0, self._dt / STILL_WINDOW)
-        rate, z = self._previous_rate, accel_tilt(f)
+        rate = self._previous_rate
         if self._still is None:
             self._still = [rate, 0.0, z, 0.0, 0.0]
         m = self._still
@@ -388,7 +389,8 @@ class TiltKalman:
         f = self.lever_compensated(np.asarray(f, dtype=float))
         e = abs(math.sqrt(float(np.dot(f, f))) - GRAVITY)
         z = accel_tilt(f)
-        r = accel_tilt_variance(f, self.noise) + self.lever_variance(f)
+        r_sensor = accel_tilt_variance(f, self.noise)
+        r = r_sensor + self.lever_variance(f)
         H = self.h_accel
         hph = float((H @ self.kf.P @ H.T)[0, 0])
         innovation = z - float((H @ self.kf.x)[0, 0])
@@ -419,7 +421,7 @@ class TiltKalman:
             self._gated_time = 0.0
         self._gated_time = 0.0
         if self.acceleration:
-            self._still_update(f, accel_tilt_variance(f, self.noise))
+            self._still_update(z, r_sensor)
         self.kf.update(np.array([[z]]), R=np.array([[r]]), H=H)
         return UpdateResult(True, innovation, nis, e, "")
 
@@ -460,5 +462,4 @@ def noise_from_imu(cfg) -> KalmanNoise:
 
 def noise_for_rate(cfg):
     """``noise_for_period`` of a TiltKalman: the same sensors' noise at another sample period."""
-    from dataclasses import replace
     return lambda period: noise_from_imu(replace(cfg, rate=min(10000.0, max(1.0, 1.0 / period))))
