@@ -30,7 +30,7 @@ def vehicle_accel(t):
     return 0.8 if phase < 1.5 else (-0.8 if 4.0 <= phase < 5.5 else 0.0)
 
 
-def ride_bag(path, rate, seconds=40.0, still=6.0, seed=2):
+def ride_bag(path, rate, seconds=40.0, still=6.0, seed=2, nan_at=None):
     """An Imu-only bag: still for `still` s, then a 1.1 Hz pitch swing of 4 deg, from 10 s on
     while the vehicle speeds up and slows down; gyro bias BIAS, white noise; truth returned."""
     rng = np.random.default_rng(seed)
@@ -47,6 +47,8 @@ def ride_bag(path, rate, seconds=40.0, still=6.0, seed=2):
             a = vehicle_accel(t)
             f = np.array([a * math.cos(theta) - G * math.sin(theta), 0.0, a * math.sin(theta) + G * math.cos(theta)])
             f += rng.normal(0.0, ACCEL_STD, 3)
+            if nan_at is not None and abs(t - nan_at) < 0.5 / rate:
+                f[0] = math.nan                        # a bad sample the tracker drops
             msg = Imu()
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
             msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(v) for v in f)
@@ -78,6 +80,13 @@ def test_the_kalman_tilt_and_bias_of_an_imu_only_ride(tmp_path, rate):
     assert k["gyro_bias_rad_s"] == pytest.approx(BIAS, rel=0.1)
     assert k["gyro_bias_std_rad_s"] < 0.2 * BIAS
     assert k["dropped"] == 0
+
+
+def test_a_nan_sample_before_the_still_period_does_not_hide_it(tmp_path):
+    clean = analyse_bag(ride_bag(tmp_path / "clean", 100.0, seconds=20.0)[0])["sources"]["kalman"]
+    k = analyse_bag(ride_bag(tmp_path / "nan", 100.0, seconds=20.0, nan_at=0.5)[0])["sources"]["kalman"]
+    assert k["dropped"] == 1 and k["still_period_s"] is not None
+    assert k["gyro_std_rad_s"] == pytest.approx(clean["gyro_std_rad_s"], rel=0.05)
 
 
 def test_without_a_still_period_the_noise_comes_from_the_sensor_model(tmp_path):

@@ -101,7 +101,9 @@ def kalman_tilt(stamps_ns, accel, gyro, axes):
     f = np.asarray(accel, dtype=float) @ rot.T
     rate = np.asarray(gyro, dtype=float) @ rot[1]
     t = stamps / NS
-    noise, info = recording_noise(t, f, rate)
+    # the samples the tracker would take: one NaN would poison every rolling sum after it
+    usable = np.all(np.isfinite(f), axis=1) & np.isfinite(rate) & np.any(f != 0.0, axis=1)
+    noise, info = recording_noise(t[usable], f[usable], rate[usable])
     filt = TiltKalman(noise)
     tracker = TiltTracker(filt, axes)
     out, biases, bias_var = [], [], math.nan
