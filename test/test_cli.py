@@ -41,10 +41,14 @@ def graph(tmp_path_factory):
     rclpy.init()
     node = Node("cli_test_watcher")
     states = []
-    from dicycle_msgs.msg import PlantState
-    node.create_subscription(PlantState, "/state", states.append, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    from dicycle_msgs.msg import PlantState, WheelTorque
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    node.create_subscription(PlantState, "/state", states.append, qos)
+    torques = []       # the controller is up too (the plant runs in realtime without it)
+    node.create_subscription(WheelTorque, "/wheel_torque", torques.append, qos)
     try:
-        assert spin_until(node, lambda: len(states) >= 10 or proc.poll() is not None, timeout=60.0), "no state"
+        assert spin_until(node, lambda: (len(states) >= 10 and torques) or proc.poll() is not None,
+                          timeout=60.0), "no state or no wheel torque"
         assert proc.poll() is None, proc.communicate()[0]
         node.states = states
         yield node
