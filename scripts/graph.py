@@ -90,8 +90,11 @@ OPTIONAL = (     # added with --with NAME (the recorder also with --record BAG)
              publishes=("/rider_torque",)),
     NodeSpec("analysis", "dicycle_analysis", "analysis", "dicycle_analysis.analysis_node:AnalysisNode",
              ("analysis.yaml",), publishes=("/swing_frequency", "/resonance_margin")),
+    NodeSpec("foxglove", "dicycle_foxglove", "foxglove_bridge", "dicycle_foxglove.bridge_node:FoxgloveBridgeNode",
+             ("foxglove.yaml",), publishes=("/rider_torque",)),
 )
 SPECS = {spec.name: spec for spec in NODES + OPTIONAL}
+FOXGLOVE_LAYOUT = os.path.join("src", "dicycle_foxglove", "config", "dicycle_layout.json")
 
 
 def parse_override(text: str):
@@ -206,7 +209,10 @@ def effective_parameters(path: str, args, nodes) -> dict:
         plant.setdefault("start_subscribers", sum(spec.reads_state for spec in nodes))
         if "rider_profile" in names:       # a deterministic external rider in lockstep, declared
             plant.setdefault("wait_for_rider", True)
-            plant.setdefault("rider_sources", "profile:*,csv:*")
+        declared = (["profile:*", "csv:*"] if "rider_profile" in names else []) + \
+            (["foxglove:*"] if "foxglove" in names else [])   # a person in Foxglove (bridge_node.py)
+        if declared:
+            plant.setdefault("rider_sources", ",".join(declared))
         duration = plant.get("duration", node_defaults(SPECS["plant"])["duration"])
         if duration <= 0.0:
             raise ValueError("plant.duration must be > 0 s for a graph run")
@@ -592,6 +598,8 @@ def main(argv=None) -> int:
     if args.engine == "batch" and (args.single_process or args.without or args.mode == "realtime"):
         parser.error("--engine batch runs the whole graph in lockstep in this process: "
                      "not with --single-process, --without or --mode realtime")
+    if args.engine == "batch" and "foxglove" in args.extra:
+        parser.error("--with foxglove serves the graph's DDS topics; the batch engine has none (use --engine graph)")
     try:
         env = network_env(args.network, args.peers)
     except ValueError as err:
@@ -648,6 +656,12 @@ def main(argv=None) -> int:
           f"[graph] run folder {run_dir}: {', '.join(n.name for n in nodes)} (no plant here), ", end="")
     print(f"{'batch engine' if args.engine == 'batch' else 'one process' if args.single_process else 'one process per node'}, "
           f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}, network {args.network}", flush=True)
+    if "foxglove" in doc:
+        fox = {**node_defaults(SPECS["foxglove"]), **doc["foxglove"]["ros__parameters"]}
+        print(f"[graph] Foxglove: connect to ws://{fox['host']}:{fox['port']} (Foxglove WebSocket) and import "
+              f"the layout {FOXGLOVE_LAYOUT}" + ("" if plant.get("mode") == "realtime" else
+              "; a person pushing on rider_torque needs --mode realtime (lockstep runs faster than real time)"),
+              flush=True)
     start = time.monotonic()
     if args.engine == "batch":
         outcome = run_batch(doc)

@@ -23,15 +23,17 @@ PURE = {
     "dicycle_controller": ("law", "supervisor", "controller", "scripted", "profiles", "controller_config",
                            "ground_truth_run", "messages"),
     "dicycle_analysis": ("bags", "spectrum", "resonance", "closed_loop", "pipeline", "report", "figures", "cdr",
-                         "imu_kalman", "log_convert"),
+                         "imu_kalman", "log_convert", "msgdefs"),
     "dicycle_cli": ("messages",),                    # graph_verbs.py, bag_verbs.py, main.py: the command (ROS)
     "dicycle_batch": ("engine", "sweep"),            # bag.py: rclpy serialisation (ROS)
+    "dicycle_foxglove": ("client_input", "layout"),
 }
 NODES = {
     "dicycle_plant": ("plant_node",),
     "dicycle_estimator": ("imu_node", "estimator_node"),
     "dicycle_controller": ("controller_node", "scripted_torque_node", "rider_profile_node"),
     "dicycle_analysis": ("recorder_node", "player_node", "analysis_node"),
+    "dicycle_foxglove": ("bridge_node",),
 }
 # what a module outside the plant may take from it: the physics (and, for the batch engine, the
 # PlantState conversion the plant node makes, so both build the same message)
@@ -100,6 +102,7 @@ LAYERS = {   # package: the dicycle packages it may import (docs/architecture.md
     "dicycle_batch": {"dicycle_common", "dicycle_msgs", "dicycle_plant", "dicycle_estimator", "dicycle_controller",
                       "dicycle_analysis"},
     "dicycle_cli": {"dicycle_common", "dicycle_msgs", "dicycle_analysis"},
+    "dicycle_foxglove": {"dicycle_common", "dicycle_msgs", "dicycle_analysis"},
 }
 
 

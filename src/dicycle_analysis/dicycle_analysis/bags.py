@@ -2,13 +2,19 @@
 
 * Bags are standard rosbag2 (metadata.yaml version 9), MCAP by default or sqlite3. Every
   connection stores its full message definition (dicycle_msgs included, registered from the
-  installed .msg files), so any rosbags or MCAP reader decodes them without a build.
+  installed .msg files) as the .msg files write it, unit comments included (msgdefs.py), so
+  any rosbags or MCAP reader decodes them without a build.
 * The experiment (scenario, parameters, seed, code version) goes into the bag's metadata as
   ``custom_data`` (string -> string; values JSON-encoded).
 * Messages are written as the CDR bytes received, with the stamp the data carry as the bag
   timestamp: every recorded type starts with a std_msgs/Header or (rosgraph_msgs/Clock) a
   builtin_interfaces/Time, i.e. int32 sec, uint32 nanosec right after the 4-byte CDR
   encapsulation header.
+* Sim time starts at 0, which viewers show as 1970-01-01. ``BagWriter(log_time_offset_ns=T)``
+  writes every bag timestamp T later (the recorder's ``wall_clock_stamps``: T = the wall clock
+  at its start) and records T as custom_data ``log_time_offset_ns``; the messages' own header
+  stamps stay sim time, and this module's readers subtract T again, so replay and analysis
+  see the run's sim time either way.
 """
 from __future__ import annotations
 
@@ -25,6 +31,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from .msgdefs import message_definition
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 
@@ -48,6 +56,7 @@ DICYCLE_TOPICS = {
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 BEST_EFFORT_TOPICS = ("/imu/data_raw", "/rider/imu/data_raw")
+LOG_TIME_OFFSET_KEY = "log_time_offset_ns"
 
 
 class BagError(ValueError):
@@ -95,7 +104,8 @@ def header_stamp_ns(raw: bytes) -> int:
 class BagWriter:
     """A rosbag2 bag being written; close() (or the context manager) finishes it cleanly."""
 
-    def __init__(self, path, storage: str = "mcap", metadata: dict | None = None, typestore=None):
+    def __init__(self, path, storage: str = "mcap", metadata: dict | None = None, typestore=None,
+                 log_time_offset_ns: int = 0):
         if storage not in STORAGES:
             raise BagError(f"storage must be one of {sorted(STORAGES)}, got {storage!r}")
         self.path = Path(path)
@@ -104,7 +114,11 @@ class BagWriter:
         self.typestore = typestore or dicycle_typestore()
         self._writer = Writer(self.path, version=9, storage_plugin=STORAGES[storage])
         self._writer.open()
-        for key, value in (metadata or {}).items():
+        self.log_time_offset_ns = int(log_time_offset_ns)
+        metadata = dict(metadata or {})
+        if self.log_time_offset_ns:
+            metadata[LOG_TIME_OFFSET_KEY] = self.log_time_offset_ns
+        for key, value in metadata.items():
             self._writer.set_custom_data(str(key), value if isinstance(value, str) else json.dumps(value))
         self._connections = {}
         self.counts = {}
@@ -112,7 +126,9 @@ class BagWriter:
     def add_topic(self, topic: str, msgtype: str):
         if topic not in self._connections:
             try:
-                self._connections[topic] = self._writer.add_connection(topic, msgtype, typestore=self.typestore)
+                self._connections[topic] = self._writer.add_connection(
+                    topic, msgtype, msgdef=message_definition(msgtype, self.typestore),
+                    rihs01=self.typestore.hash_rihs01(msgtype))
             except Exception as err:  # rosbags raises several types for an unknown msgtype
                 raise BagError(f"cannot record {topic} as {msgtype}: {err}") from err
             self.counts[topic] = 0
@@ -120,7 +136,7 @@ class BagWriter:
 
     def write(self, topic: str, raw: bytes, stamp_ns: int | None = None) -> None:
         stamp = header_stamp_ns(raw) if stamp_ns is None else stamp_ns
-        self._writer.write(self._connections[topic], stamp, raw)
+        self._writer.write(self._connections[topic], stamp + self.log_time_offset_ns, raw)
         self.counts[topic] += 1
 
     def flush(self) -> None:
@@ -172,11 +188,12 @@ def read_messages(path, topics=None, typestore=None):
     """Yield BagMessage in stamp order; raises BagError on a corrupt or truncated bag, after
     yielding what could be read."""
     reader = open_reader(path, typestore)
+    offset = log_time_offset_ns(path)
     try:
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
         try:
             for conn, stamp, raw in reader.messages(connections=conns):
-                yield BagMessage(conn.topic, conn.msgtype, stamp, bytes(raw))
+                yield BagMessage(conn.topic, conn.msgtype, stamp - offset, bytes(raw))
         except BagError:
             raise
         except Exception as err:
@@ -202,6 +219,15 @@ def custom_data(path) -> dict:
         except (TypeError, ValueError):
             custom[key] = value
     return custom
+
+
+def log_time_offset_ns(path) -> int:
+    """How much later than sim time the bag's timestamps are [ns] (0 unless it was recorded
+    with wall-clock stamps)."""
+    try:
+        return int(custom_data(path).get(LOG_TIME_OFFSET_KEY, 0) or 0)
+    except (TypeError, ValueError) as err:
+        raise BagError(f"bag {path}: custom_data {LOG_TIME_OFFSET_KEY} is not an integer [ns]") from err
 
 
 def annotate(path, key: str, value) -> None:
@@ -323,9 +349,22 @@ def salvage_sqlite3(path) -> tuple[list, str]:
         "committed rows of the sqlite3 file"
 
 
+WALL_CLOCK_NS = 10 ** 17   # ~3 years: a log time this far past its header stamp is a wall-clock stamp
+
+
 def salvage(path) -> tuple[list, str]:
-    """What a bag that cannot be opened normally still holds (MCAP or sqlite3)."""
+    """What a bag that cannot be opened normally still holds (MCAP or sqlite3), stamps in sim
+    time. A writer that died before closing left no metadata.yaml, so a wall-clock bag's
+    offset is then taken from its first message (log time minus header stamp)."""
     folder = Path(path)
     if folder.is_dir() and any(folder.glob("*.db3")) or folder.suffix == ".db3":
-        return salvage_sqlite3(path)
-    return salvage_mcap(path)
+        msgs, why = salvage_sqlite3(path)
+    else:
+        msgs, why = salvage_mcap(path)
+    offset = log_time_offset_ns(folder if folder.is_dir() else folder.parent)
+    if not offset and msgs and len(msgs[0].raw) >= 12:
+        guess = msgs[0].stamp_ns - header_stamp_ns(msgs[0].raw)
+        offset = guess if guess > WALL_CLOCK_NS else 0
+    if offset:
+        msgs = [BagMessage(m.topic, m.msgtype, m.stamp_ns - offset, m.raw) for m in msgs]
+    return msgs, why

@@ -2,7 +2,8 @@
 
 Subscribes  every topic of ``topics`` (default: every dicycle topic, both IMUs, /clock) as raw
             CDR, best effort for the IMU topics (sensor data), reliable for the rest, deep queues
-Writes      ``bag_path`` (a new folder), stamps = the stamps the data carry, the experiment in
+Writes      ``bag_path`` (a new folder), stamps = the stamps the data carry (plus the wall clock
+            at start with ``wall_clock_stamps``, so viewers show a date), the experiment in
             the bag's metadata (``metadata_json``), the bag closed cleanly on SIGINT/SIGTERM
 
 Each message is written as it arrives, so a stop loses nothing that was received; the per-
@@ -40,6 +41,8 @@ PARAMETERS = {
                     "subscribes to /state (the plant's start gate then counts it): nothing from t = 0 is lost", None, None),
     "best_effort_topics": (str, "", "comma-separated topics recorded best effort (a sensor driver's "
                            "best-effort publisher); every other topic is recorded reliably", None, None),
+    "wall_clock_stamps": (bool, "", "bag timestamps = the wall clock at the recorder's start + sim time, so "
+                          "viewers show a date (header stamps stay sim time; dicycle's readers subtract it)", None, None),
 }
 
 
@@ -62,7 +65,8 @@ class RecorderNode(Node):
         if unknown:
             raise ParameterError(f"topics {unknown} are not dicycle topics; known: {sorted(DICYCLE_TOPICS)}")
         try:
-            self.bag = BagWriter(v["bag_path"], v["storage"], metadata)
+            offset = time.time_ns() if v["wall_clock_stamps"] else 0
+            self.bag = BagWriter(v["bag_path"], v["storage"], metadata, log_time_offset_ns=offset)
         except BagError as err:
             raise ParameterError(str(err)) from err
         self.closed = False

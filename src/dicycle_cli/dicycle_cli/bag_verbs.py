@@ -99,14 +99,15 @@ def play_command(bag: str, rate: float, loop: bool, clock, topics, start_offset:
     return node_command("dicycle_analysis", "player", params)
 
 
-def record_command(output: str | None, storage: str, topics, all_topics: bool) -> list:
-    """The recorder node's command line for ros2 bag record's flags; -a records every dicycle topic."""
+def record_command(output: str | None, storage: str, topics, all_topics: bool, wall_clock: bool = False) -> list:
+    """The recorder node's command line for ros2 bag record's flags; -a records every dicycle topic;
+    wall_clock: bag timestamps offset to the wall clock (viewers show a date)."""
     if not topics and not all_topics:
         raise CliError("give the topics to record, or -a for every dicycle topic")
     out = output or datetime.datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
     if Path(out).exists():
         raise CliError(f"output folder {out} already exists: choose another -o")
-    params = {"bag_path": out, "storage": storage}
+    params = {"bag_path": out, "storage": storage, "wall_clock_stamps": str(bool(wall_clock)).lower()}
     if topics:
         params["topics"] = ",".join(t if t.startswith("/") else "/" + t for t in topics)
     return node_command("dicycle_analysis", "recorder", params)

@@ -96,6 +96,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("-a", "--all", action="store_true", help="every dicycle topic")
     b.add_argument("-o", "--output")
     b.add_argument("-s", "--storage", default="mcap", choices=("mcap", "sqlite3"))
+    b.add_argument("--wall-clock-stamps", action="store_true",
+                   help="bag timestamps = wall clock at start + sim time, so viewers show a date "
+                        "(header stamps stay sim time; dicycle's player and analysis subtract it)")
     b = bag.add_parser("convert")
     b.add_argument("src")
     b.add_argument("dst")
@@ -152,7 +155,7 @@ def _bag_command(args) -> int:
     if args.verb == "play":
         return bv.run_node(bv.play_command(args.bag, args.rate, args.loop, args.clock, args.topics, args.start_offset,
                                            args.playback_duration, args.wait_for_subscribers))
-    return bv.run_node(bv.record_command(args.output, args.storage, args.topics, args.all))
+    return bv.run_node(bv.record_command(args.output, args.storage, args.topics, args.all, args.wall_clock_stamps))
 
 
 def _run(args) -> int:
