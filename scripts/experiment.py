@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import copy
-import csv
 import functools
 import json
 import math
@@ -97,8 +96,8 @@ def outcome(run_dir: str, code: int) -> dict:
     path = os.path.join(run_dir, "state.csv")
     rows = []
     if os.path.exists(path):
-        with open(path, newline="", encoding="utf-8") as fh:
-            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+        from dicycle_common.summary import read_state_csv
+        rows = read_state_csv(path)
     if rows:
         out.update({"peak_abs_pitch_deg": math.degrees(max(abs(r["pitch"]) for r in rows)),
                     "peak_speed_m_s": max(abs(r["x_dot"]) for r in rows), "final_speed_m_s": rows[-1]["x_dot"],

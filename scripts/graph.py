@@ -362,7 +362,7 @@ def state_rows(run_dir) -> int:
     """Rows the plant has written to the run's state.csv so far (0 before it exists)."""
     try:
         with open(os.path.join(run_dir, "state.csv")) as fh:
-            return sum(1 for _ in fh) - 1
+            return max(sum(1 for _ in fh) - 2, 0)        # names and units (dicycle_common.summary)
     except OSError:
         return 0
 

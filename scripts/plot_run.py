@@ -9,7 +9,6 @@ bag/). The PNG goes to RUN_DIR/run.png by default.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import os
@@ -46,8 +45,8 @@ def from_bag(bag: str) -> dict:
 
 
 def from_csv(path: str) -> dict:
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    from dicycle_common.summary import read_state_csv
+    rows = read_state_csv(path)
     series = {"t": [r["t"] for r in rows], "pitch": [r["pitch"] for r in rows],
               "rider_angle": [r["rider_angle"] for r in rows],
               "rider_pitch": [r["pitch"] + r["rider_angle"] for r in rows], "x_dot": [r["x_dot"] for r in rows],

@@ -1,5 +1,4 @@
 """The closed-loop node graph over real DDS, started by scripts/graph.py as users start it."""
-import csv
 import json
 import math
 import os
@@ -33,8 +32,8 @@ def graph(run_dir, *args):
 
 
 def rows(run_dir):
-    with open(os.path.join(run_dir, "state.csv"), newline="") as fh:
-        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    from dicycle_common.summary import read_state_csv
+    return read_state_csv(os.path.join(run_dir, "state.csv"))
 
 
 # A Watcher reads state, wheel_torque and controller_status from outside the graph: the plant

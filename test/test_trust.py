@@ -1,7 +1,6 @@
 """Trustworthy runs over real DDS: every run ends with a verdict and its exit code, a dead node
 ends the run within 2 s, a killed launcher leaves no process, only the controller commands the
 wheels, typos are errors, realtime balances on a busy machine, bags hold every stamp."""
-import csv
 import json
 import math
 import os
@@ -51,8 +50,8 @@ def summary(run_dir):
 
 
 def rows(run_dir):
-    with open(run_dir / "state.csv", newline="") as fh:
-        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    from dicycle_common.summary import read_state_csv
+    return read_state_csv(run_dir / "state.csv")
 
 
 def wait_for_rows(proc, run_dir, rows, timeout):

@@ -104,18 +104,22 @@ def test_verdicts_have_their_documented_exit_codes(kind, code, head):
     assert v.exit_code == code and v.line.startswith(head) and v.line.endswith(": why")
 
 
-@pytest.mark.parametrize("terrain, x_range, noted", [
-    ("bump", (0.0, 0.64), True),          # the default experiment holds station before the bump
-    ("bump", (0.0, 2.0), False),          # it rode onto the bump
-    ("bump", (3.0, 4.0), True),           # it started past the bump
-    ("flat", (0.0, 0.64), False),
+@pytest.mark.parametrize("terrain, x_range, said", [
+    ("bump", (0.0, 0.64), "never reached"),    # the default experiment holds station before the bump
+    ("bump", (0.0, 2.0), "reached but not crossed"),
+    ("bump", (0.0, 20.0), "crossed"),          # a ride over it
+    ("bump", (-1.0, 4.0), "crossed"),
+    ("bump", (1.6, 2.0), "reached but not crossed"),
+    ("bump", (3.0, 4.0), "never reached"),     # it started past the bump
+    ("flat", (0.0, 0.64), None),
 ])
-def test_a_bump_never_reached_is_said(terrain, x_range, noted):
+def test_what_a_run_did_with_its_bump_is_said(terrain, x_range, said):
     from dicycle_plant.verdict import terrain_note
     note = terrain_note(terrain, 1.5, 1.2, x_range)
-    assert (note is not None) == noted
-    if noted:
-        assert "never reached" in note and "[1.50, 2.70] m" in note
+    if said is None:
+        assert note is None
+    else:
+        assert note.startswith(f"terrain 'bump' {said}:") and "[1.50, 2.70] m" in note
 
 
 @pytest.mark.parametrize("states, verdict", [

@@ -6,8 +6,23 @@ import math
 import sys
 
 SETTLE_BAND_DEG = 0.5   # settling_time_s: the last time |pitch| left this band [deg]
-CSV_FIELDS = ("t", "x", "x_dot", "pitch", "pitch_rate", "rider_angle", "phi_dot",
-              "ground_height", "wheel_torque", "energy")
+# state.csv: column -> (unit, definition). The file's first line names the columns, its second
+# gives their units in brackets ([s],[m],...); read_state_csv skips it (numpy: skiprows=2).
+STATE_COLUMNS = {
+    "t": ("s", "stamp of the state (sim time)"),
+    "x": ("m", "wheel-centre position along the track"),
+    "x_dot": ("m/s", "wheel-centre horizontal velocity"),
+    "pitch": ("rad", "frame pitch from upright (paper psi')"),
+    "pitch_rate": ("rad/s", "frame pitch rate"),
+    "rider_angle": ("rad", "rider angle relative to the frame (paper Theta)"),
+    "phi_dot": ("rad/s", "wheel angular rate"),
+    "ground_height": ("m", "ground height at the wheel-ground contact point"),
+    "wheel_torque": ("N*m", "tau_wheel applied"),
+    "energy": ("J", "total mechanical energy T + V"),
+}
+CSV_FIELDS = tuple(STATE_COLUMNS)
+CSV_UNITS = tuple(f"[{unit}]" for unit, _ in STATE_COLUMNS.values())
+CSV_HEADER_LINES = 2    # names, units
 
 
 # every key of summarize(): (unit, definition); summary.json carries them as "state_keys" and
@@ -34,6 +49,7 @@ class StateCsvWriter:
         self._file = open(path, "w", newline="", encoding="utf-8")
         self._csv = csv.writer(self._file)
         self._csv.writerow(CSV_FIELDS)
+        self._csv.writerow(CSV_UNITS)
         self._last_stamp = None
 
     def write(self, msg) -> None:
@@ -62,10 +78,25 @@ def settling_time(t, pitch, band: float = math.radians(SETTLE_BAND_DEG)):
     return settle
 
 
+def read_state_csv(path) -> list:
+    """The rows of a state.csv as {column: value in SI units (STATE_COLUMNS)}; the units row is
+    skipped (a file written before it had one reads too); ValueError on a cell that is not a number."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        rows = []
+        for line, row in enumerate(reader, start=2):
+            if line == 2 and all(v.startswith("[") for v in row.values() if v):
+                continue
+            try:
+                rows.append({k: float(v) for k, v in row.items()})
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"{path}, line {line}: not a row of numbers: {err}") from err
+    return rows
+
+
 def summarize(path: str, settle_band: float = math.radians(SETTLE_BAND_DEG)) -> dict:
     """Key figures of a run: duration, peak |pitch|, settling time into +-settle_band [rad]."""
-    with open(path, newline="", encoding="utf-8") as fh:
-        rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    rows = read_state_csv(path)
     if not rows:
         raise ValueError(f"{path} holds no state rows")
     settle = settling_time([r["t"] for r in rows], [r["pitch"] for r in rows], settle_band)

@@ -135,12 +135,18 @@ class Deadlines:
 
 
 def terrain_note(terrain: str, bump_start: float, bump_length: float, x_range) -> str | None:
-    """A run on a bump whose wheel never reached it says so (it was a flat-ground run)."""
-    lo, hi = x_range
-    if terrain != "bump" or hi >= bump_start and lo <= bump_start + bump_length:
+    """What a run on a bump did with it: crossed it, reached it only, or never reached it (then
+    it was a flat-ground run); None on flat ground."""
+    if terrain != "bump":
         return None
-    return (f"terrain 'bump' never reached: the wheel stayed in [{lo:.2f}, {hi:.2f}] m, the bump spans "
-            f"[{bump_start:.2f}, {bump_start + bump_length:.2f}] m; this run was on flat ground "
+    lo, hi = x_range
+    end = bump_start + bump_length
+    span = f"the bump spans [{bump_start:.2f}, {end:.2f}] m, the wheel stayed in [{lo:.2f}, {hi:.2f}] m"
+    if lo <= bump_start and hi >= end:            # over the whole span, forwards or backwards
+        return f"terrain 'bump' crossed: {span}"
+    if hi >= bump_start and lo <= end:
+        return f"terrain 'bump' reached but not crossed: {span}"
+    return (f"terrain 'bump' never reached: {span}; this run was on flat ground "
             "(ride there: a rider_schedule, an initial_speed or a closer bump_start)")
 
 
