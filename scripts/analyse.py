@@ -63,12 +63,19 @@ def main(argv=None) -> int:
     parser.add_argument("--band", default="0.3:5", help="F_MIN:F_MAX [Hz] searched for the swing")
     parser.add_argument("--window", action="append",
                         help="START:END [s] from the bag's first sample; repeat it for one result per window")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (stderr) over the bags")
     args = parser.parse_args(argv)
+
+    def progress(items, total):
+        from tqdm import tqdm
+        return tqdm(items, total=total, unit="bag", file=sys.stderr, disable=args.no_progress or total < 2,
+                    desc="analyse", smoothing=0.1)
+
     out = args.out or os.path.join(os.path.abspath(args.path).rstrip("/") + "-report")
     start = time.monotonic()
     try:
         report = analyse_protocol(args.path, out, figures=not args.no_figures, include_failed=args.include_failed,
-                                  options=options_from(args))
+                                  options=options_from(args), progress=progress)
     except BagError as err:
         print(f"analyse: {err}", file=sys.stderr)
         return 2

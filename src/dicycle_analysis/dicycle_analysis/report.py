@@ -345,11 +345,16 @@ def plain_bags(folder: Path) -> list:
                   + [p for p in folder.iterdir() if p.is_file() and p.suffix == ".bag"])
 
 
+def _no_progress(items, total):
+    return items
+
+
 def analyse_protocol(folder, out_dir, typestore=None, figures: bool = True, include_failed: bool = False,
-                     options=DEFAULT_OPTIONS) -> dict:
+                     options=DEFAULT_OPTIONS, progress=_no_progress) -> dict:
     """A protocol folder (index.jsonl + bags), a folder of plain bags, or one bag -> report
     folder: report.json, report.md, figures. Runs that did not end balanced are flagged, and left
-    out of the averages unless include_failed."""
+    out of the averages unless include_failed. progress(items, total) wraps the loop over the
+    bags (scripts/analyse.py: a tqdm bar with its ETA)."""
     folder, out_dir = Path(folder), Path(out_dir)
     index = folder / "index.jsonl"
     if (folder / "metadata.yaml").exists() or folder.is_file():        # one bag
@@ -368,7 +373,7 @@ def analyse_protocol(folder, out_dir, typestore=None, figures: bool = True, incl
         if not bags:
             raise BagError(f"{folder} holds no bag (rosbag2 folders with metadata.yaml, .bag files) and no index.jsonl")
         runs, errors = [], []
-        for bag in bags:
+        for bag in progress(bags, len(bags)):
             try:
                 runs += analyse_runs(bag, typestore, options)
             except BagError as err:
@@ -379,7 +384,8 @@ def analyse_protocol(folder, out_dir, typestore=None, figures: bool = True, incl
     typestore = typestore or dicycle_typestore()
     entries = [json.loads(line) for line in index.read_text(encoding="utf-8").splitlines() if line.strip()]
     runs, errors = [], []
-    for e in sorted(entries, key=lambda e: (e["subject"], e["condition"], e.get("repeat", 0))):
+    ordered = sorted(entries, key=lambda e: (e["subject"], e["condition"], e.get("repeat", 0)))
+    for e in progress(ordered, len(ordered)):
         if not e.get("bag"):
             errors.append({"run": e, "error": "no bag"})
             continue
