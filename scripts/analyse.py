@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Analyse one bag or a whole protocol folder into a report folder.
 
     python scripts/analyse.py BAG_OR_FOLDER [--out REPORT_DIR] [--no-figures]
@@ -15,6 +16,8 @@ Writes report.json (every number), report.md (summary, swing-frequency table bes
 paper's 1.076-1.174 Hz and 0.881 Hz, printed vs corrected conditions) and PNG figures.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import os

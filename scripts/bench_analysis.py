@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Analysis benchmark: the offline analysis of a protocol's bags beside a bare rosbags read.
 
     python scripts/bench_analysis.py PROTOCOL_FOLDER [--limit N]
@@ -8,6 +9,8 @@ bags; (c) the figures on top. Prints both wall times and their ratio (goal: <= 1
 Not a test: numbers depend on the machine's load.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import json

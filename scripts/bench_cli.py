@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Benchmark of the dicycle command (issue 16): its topic hz against the plant's own rate, and
 its start-up against a bare rclpy script doing the same thing, both measured in this run.
 
@@ -11,6 +12,8 @@ its start-up against a bare rclpy script doing the same thing, both measured in 
 Not a test: the machine is shared, numbers move with its load.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import os

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Tilt-estimator benchmark: this package's filters against imufusion and ahrs on the same rides.
 
 Each ride is simulated once (full model, subject A, balance law on ground truth, a rider who
@@ -12,6 +13,8 @@ lowest RMS of all IMU-only filters on every ride, recovery <= 2 s); ``--seeds N`
 comparison over sensor seeds 1..N. Not a test: the time per update depends on the load.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import functools

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Fault benchmark (not a test): each fault case on the real node graph, one table.
 
     python scripts/bench_faults.py [--out DIR] [--cases fall,kill_controller,...]
@@ -9,6 +10,8 @@ topic below its last stamp), and orphan node processes left 5 s after the launch
 Goal (issue 11): every row the expected verdict, <= 2 s to verdict, 0 lost, 0 orphans.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import json

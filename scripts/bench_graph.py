@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Graph benchmark: the transport's limit on this machine beside the real closed loop.
 
 (a) a bare ring of 4 echo processes over DDS passing one PlantState token around (4 hops, the
@@ -13,6 +14,8 @@ on the same executor.
 Prints both loop rates, their ratio and the real-time factor. Not a test: numbers depend on load.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import json

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Plant benchmark: physics steps/s per model in-process, and the lockstep node's real-time factor.
 
 Baselines measured in the same run: a bare RK4 loop on a 2-state oscillator in Python (the
@@ -12,6 +13,8 @@ simulation of the same 20 s that the node runs over DDS.
 the physics), alternating with today's in the same process, and says whether both integrate to
 the same bits.
 """
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
+
 import argparse
 import importlib
 import os

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Protocol benchmark: the wall time of the paper's protocol, and the recorder's sustained rate.
 
 (a) runs scripts/protocol.py (all 105 runs by default; --runs-subset for fewer) and prints its
@@ -10,6 +11,8 @@
 Not a test: numbers depend on the machine's load.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import os

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Sweep benchmark (issue 14): the batch engine against the node graph, the protocol, Dask scaling, memory.
 
     python scripts/bench_sweep.py [--quick]
@@ -15,6 +16,8 @@ Every ratio is against a baseline measured in this run on this machine:
 --quick shrinks (b) to 10 runs, (c) to 40 runs and (d) to 100/1000 runs.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import copy

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Calibrate the protocol to the paper: fit the controller gains and the rider's coupling to the
 frame so that the simulated protocol swings at the paper's measured frequencies, then check the
 fit on the node graph.
@@ -23,6 +24,8 @@ through seat, handlebars and pedals. The rider's own postural control keeps Pete
 quiet-stance values (K/(m g l) 1.3, B/(m g l) 0.35 s, delay 0.15 s); its sensitivities are printed.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import json

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """One experiment of the paper's protocol: a subject (Table 1), a condition, a repeat -> a bag.
 
     python scripts/experiment.py --subject A --condition forward_bump --repeat 1 [--out runs/protocol]
@@ -11,6 +12,8 @@ with the bag in bag/, and the index entry (subject, condition, seed, parameters,
 printed as the last line (JSON) and written to entry.json.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import contextlib
@@ -28,6 +31,7 @@ import numpy as np
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RUNS = os.environ.get("DICYCLE_RUNS") or os.path.join(ROOT, "runs")   # where run folders go by default
 SCENARIOS = os.path.join(ROOT, "config", "scenarios")
 CONDITIONS = ("forward_flat", "backward_flat", "forward_bump", "backward_bump", "rapid_stop")
 SUBJECTS = tuple("ABCDEFG")
@@ -165,7 +169,7 @@ def main(argv=None) -> int:
     parser.add_argument("--subject", required=True, choices=SUBJECTS)
     parser.add_argument("--condition", required=True, choices=CONDITIONS)
     parser.add_argument("--repeat", type=int, default=1)
-    parser.add_argument("--out", default=os.path.join(ROOT, "runs", "experiments"))
+    parser.add_argument("--out", default=os.path.join(RUNS, "experiments"))
     parser.add_argument("--duration", type=float)
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--single-process", action="store_true")

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Gain maps of the nonlinear loop from a sweep's results (scripts/sweep.py over controller.k1, k3).
 
     python scripts/gain_map.py RESULTS.parquet --out DIR
@@ -16,6 +17,8 @@ DIR/gain_map.md has a table per subject and condition. For each k3', it gives th
 that balanced in the nonlinear runs and the two linear stability edges, with their distance.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import math

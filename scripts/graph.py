@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Start the dicycle closed-loop node graph: plant, frame and rider IMUs, estimator, controller.
 
     python scripts/graph.py [--params config/graph.yaml] [--mode lockstep|realtime]
@@ -26,6 +27,8 @@ launcher's check or a node's), 1 internal error, 130 stopped by a signal.
 """
 from __future__ import annotations
 
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
+
 import argparse
 import ctypes
 import difflib
@@ -42,6 +45,7 @@ from dataclasses import dataclass, field
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RUNS = os.environ.get("DICYCLE_RUNS") or os.path.join(ROOT, "runs")   # where run folders go by default
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
 from network import MODES, network_env  # noqa: E402
 
@@ -605,7 +609,7 @@ def main(argv=None) -> int:
     except ValueError as err:
         parser.error(str(err))
     nodes = [n for n in NODES if n.name not in args.without] + [n for n in OPTIONAL if n.name in args.extra]
-    run_dir = args.run_dir or os.path.join(ROOT, "runs", time.strftime("%Y%m%d-%H%M%S") + "-" + run_label(args, args.run_label))
+    run_dir = args.run_dir or os.path.join(RUNS, time.strftime("%Y%m%d-%H%M%S") + "-" + run_label(args, args.run_label))
     if args.print_run_dir:
         print(run_dir)
         return 0

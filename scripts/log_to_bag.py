@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Convert an IMU's time-series log (CSV or whitespace columns) into a rosbag2 sensor_msgs/Imu bag.
 
     python scripts/log_to_bag.py LOG OUT_BAG [--columns t,angle,rate,ax,ay,az] [--time-unit s]
@@ -14,6 +15,8 @@ not measured (covariance element 0 = -1). Exit 0 written, 2 refused (the reason 
 Then: python scripts/analyse.py OUT_BAG, or the player (bag_path:=OUT_BAG).
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import sys

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Fingerprints of the loop's messages in run bags, to check that a change (or a faster path)
 leaves every run bit-identical.
 
@@ -11,6 +12,8 @@ the serialized bytes are not compared because CDR padding bytes are left uniniti
 and the ControllerStatus estimate_age (wall time) are zeroed. --compare exits 1 when any bag or topic differs.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import hashlib

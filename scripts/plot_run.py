@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """One run at a glance: tilt (truth and estimate), wheel torque, speed, rider angle and the
 controller's state against time, from a run folder (its bag, else its state.csv).
 
@@ -7,6 +8,8 @@ RUN_DIR is what scripts/graph.py, experiment.py or protocol.py wrote (summary.js
 bag/). The PNG goes to RUN_DIR/run.png by default.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import json

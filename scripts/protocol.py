@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """The paper's whole protocol: 7 subjects x 5 conditions x 3 repeats = 105 experiments -> bags.
 
     python scripts/protocol.py [--out runs/protocol] [--jobs 2] [--subjects ABCDEFG]
@@ -13,6 +14,8 @@ parameters, outcome, as it finishes) and <out>/index.csv at the end.
 """
 from __future__ import annotations
 
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
+
 import argparse
 import csv
 import json
@@ -25,6 +28,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import experiment  # noqa: E402
 
 ROOT = experiment.ROOT
+RUNS = os.environ.get("DICYCLE_RUNS") or os.path.join(ROOT, "runs")   # where run folders go by default
 
 
 def warm_worker() -> None:
@@ -38,7 +42,7 @@ def batch_run(job, out, duration, storage) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", default=os.path.join(ROOT, "runs", time.strftime("%Y%m%d-%H%M%S") + "-protocol"))
+    parser.add_argument("--out", default=os.path.join(RUNS, time.strftime("%Y%m%d-%H%M%S") + "-protocol"))
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--subjects", default="".join(experiment.SUBJECTS))
     parser.add_argument("--conditions", default=",".join(experiment.CONDITIONS))

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Sweeps of the nonlinear loop on Dask: thousands of batch-engine runs -> one Parquet dataset.
 
     python scripts/sweep.py SPEC.yaml --out RESULTS.parquet [--workers N] [--scheduler tcp://HOST:PORT]
@@ -19,6 +20,8 @@ whose key (a hash of the run's inputs and the code version) is already there. Me
 bounded: at most --window runs per worker are in flight, and rows are written as they come.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import logging

@@ -1,3 +1,4 @@
+#!/usr/bin/env python3
 """Where one control period's time goes: trace every publish and callback of a graph run.
 
     python scripts/trace_graph.py [--mode realtime|lockstep] [--duration 10] [graph.py args]
@@ -9,6 +10,8 @@ Periods before t = 1 s (start-up) and the last 10 are left out. Tracing adds abo
 message, so absolute figures are a little above an untraced run's.
 """
 from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
 import collections

@@ -14,7 +14,9 @@ import pytest
 
 from conftest import ROOT
 
-README = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+# the README and the reference it links to (the how-tos' blocks also run: test_readme_run.py)
+README = "\n".join(open(os.path.join(ROOT, name), encoding="utf-8").read()
+                   for name in ("README.md", os.path.join("docs", "reference.md")))
 WRAPS = {"run_default.sh": "graph.py", "run_graph.sh": "graph.py", "run_experiment.sh": "experiment.py",
          "run_protocol.sh": "protocol.py", "run_analyse.sh": "analyse.py"}
 NO_FLAGS = {"setup.sh", "test.sh", "env.sh", "network.py"}
@@ -22,7 +24,7 @@ NO_FLAGS = {"setup.sh", "test.sh", "env.sh", "network.py"}
 
 def code_spans():
     """The text of every fenced block line and inline code span of the README."""
-    blocks = re.findall(r"```(?:bash)?\n(.*?)```", README, flags=re.S)
+    blocks = re.findall(r"```(?:bash|sh|text)?\n(.*?)```", README, flags=re.S)
     lines = [ln for b in blocks for ln in b.splitlines()]
     inline = re.findall(r"`([^`\n]+)`", re.sub(r"```.*?```", "", README, flags=re.S))
     return lines + inline
