@@ -197,7 +197,11 @@ def fit(subjects: str, repeats: int, pool, log=print) -> dict:
     rng = np.random.default_rng(SEED)
     samples = [{n: float(rng.uniform(FIT[n][1], FIT[n][2])) for n in names} for _ in range(SAMPLES)]
     samples.append(scenario_values())
-    screened = sorted(((cost(cells(v, "AG", 1, pool)), i, v) for i, v in enumerate(samples)), key=lambda c: c[:2])
+    from tqdm import tqdm           # progress on stderr: the screen's ETA; the descent's count and rate
+    screen = tqdm(list(enumerate(samples)), desc="screen", unit="point", file=sys.stderr, smoothing=0.1)
+    screened = sorted(((cost(cells(v, "AG", 1, pool)), i, v) for i, v in screen), key=lambda c: c[:2])
+    screen.close()
+    descent = tqdm(desc="descent (length not known in advance)", unit="point", file=sys.stderr)
     log(f"screen: {len(samples)} points on A, G (repeat 1); best cost {screened[0][0]:.4f}")
     best, best_cost = None, math.inf
     for _, _, v in screened[:3]:
@@ -216,10 +220,12 @@ def fit(subjects: str, repeats: int, pool, log=print) -> dict:
                     if trial[name] == best[name]:
                         continue
                     c = cost(cells(trial, subjects, repeats, pool))
+                    descent.update(1)
                     if c < best_cost - 1e-9:
                         best, best_cost, improved = trial, c, True
                         log(f"  {name} -> {trial[name]:.4g}: cost {c:.4f}")
         step = {k: v / 2 for k, v in step.items()}
+    descent.close()
     return {"values": best, "cost": best_cost}
 
 
