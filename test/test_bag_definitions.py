@@ -114,3 +114,17 @@ def test_a_bad_offset_in_the_metadata_is_a_clear_error(tmp_path):
     annotate(tmp_path / "bag", LOG_TIME_OFFSET_KEY, "soon")
     with pytest.raises(BagError, match=LOG_TIME_OFFSET_KEY):
         list(read_messages(tmp_path / "bag"))
+
+
+def test_bag_info_shows_the_wall_clock_date_and_the_exact_duration(tmp_path):
+    import os
+    import subprocess
+    from conftest import ROOT
+    offset = int(datetime.datetime(2026, 12, 16, 12, 0, tzinfo=datetime.timezone.utc).timestamp()) * 10 ** 9
+    write_bag(tmp_path / "bag", offset)
+    dicycle = os.path.join(ROOT, "install", "dicycle_cli", "bin", "dicycle")
+    out = subprocess.run([dicycle, "bag", "info", str(tmp_path / "bag")], capture_output=True, text=True,
+                         timeout=60, check=True, env={**os.environ, "TZ": "UTC"}).stdout
+    assert "Duration:          0.040000000s" in out                       # 4 periods, to the nanosecond
+    assert f"Start:             Dec 16 2026 12:00:00.000000000 ({offset // 10 ** 9}.000000000)" in out, out
+    assert f"End:               Dec 16 2026 12:00:00.040000000 ({offset // 10 ** 9}.040000000)" in out, out

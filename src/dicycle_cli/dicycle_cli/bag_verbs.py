@@ -21,7 +21,7 @@ def _size(n: int) -> str:
 
 
 def _stamp(ns: int) -> str:
-    t = datetime.datetime.fromtimestamp(ns / 1e9, tz=datetime.timezone.utc)
+    t = datetime.datetime.fromtimestamp(ns // 1_000_000_000, tz=datetime.timezone.utc)   # whole seconds: no float rounding
     return f"{t.strftime('%b %e %Y %H:%M:%S')}.{ns % 1_000_000_000:09d} ({ns // 1_000_000_000}.{ns % 1_000_000_000:09d})"
 
 
@@ -39,7 +39,7 @@ def bag_info(path: str) -> dict:
             files = sorted(p.name for p in bag.iterdir() if p.suffix in (".mcap", ".db3"))
             size = sum((bag / f).stat().st_size for f in files)
             storage = "mcap" if any(f.endswith(".mcap") for f in files) else "sqlite3"
-            start, end = reader.start_time, reader.end_time
+            start, end = reader.start_time, reader.end_time - 1     # rosbags' end_time is the last stamp + 1 ns
             conns = sorted(reader.connections, key=lambda c: c.topic)
             total = reader.message_count
             rows = [(c.topic, c.msgtype, c.msgcount) for c in conns]
@@ -52,7 +52,8 @@ def bag_info(path: str) -> dict:
     print(f"{'Bag size:':<{width}}{_size(size)}")
     print(f"{'Storage id:':<{width}}{storage}")
     print(f"{'ROS Distro:':<{width}}jazzy")
-    print(f"{'Duration:':<{width}}{(end - start) / 1e9:.9f}s" if total else f"{'Duration:':<{width}}0.000000000s")
+    span = end - start if total else 0                            # integer ns: exact for wall-clock stamps too
+    print(f"{'Duration:':<{width}}{span // 1_000_000_000}.{span % 1_000_000_000:09d}s")
     if total:
         print(f"{'Start:':<{width}}{_stamp(start)}")
         print(f"{'End:':<{width}}{_stamp(end)}")
