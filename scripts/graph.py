@@ -98,6 +98,7 @@ OPTIONAL = (     # added with --with NAME (the recorder also with --record BAG)
              ("foxglove.yaml",), publishes=("/rider_torque",)),
 )
 SPECS = {spec.name: spec for spec in NODES + OPTIONAL}
+LOOP_NODES = ("plant", "frame_imu", "estimator", "controller")   # the critical path: --realtime-priority
 FOXGLOVE_LAYOUT = os.path.join("src", "dicycle_foxglove", "config", "dicycle_layout.json")
 
 
@@ -269,6 +270,20 @@ def publishes(spec: NodeSpec, doc: dict) -> tuple:
     return spec.publishes
 
 
+def priority_lines(logs) -> list:
+    """What each loop process said of its realtime priority (dicycle_common.realtime), from its log."""
+    out = []
+    for path in logs:
+        name = os.path.basename(path).removesuffix(".log")
+        try:
+            with open(path, encoding="utf-8", errors="replace") as fh:
+                out += [f"{name}: realtime priority: {line.split(': realtime priority: ', 1)[1].strip()}"
+                        for line in fh if ": realtime priority: " in line]
+        except OSError:
+            continue
+    return out
+
+
 def code_version() -> str:
     """git describe of this checkout (with -dirty), or 'unknown' outside git."""
     try:
@@ -398,15 +413,17 @@ def read_result(path: str):
         return None
 
 
-def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict) -> Outcome:
+def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict, priority: int | None = None) -> Outcome:
     stop.timeline["launched"] = time.monotonic()
+    from dicycle_common.realtime import ENV as PRIORITY_ENV
     for spec in nodes:
+        node_env = {**env, PRIORITY_ENV: str(priority)} if priority and spec.name in LOOP_NODES else env
         exe = os.path.join(ROOT, "install", spec.package, "lib", spec.package, spec.executable)
         log = open(os.path.join(run_dir, f"{spec.name}.log"), "w", encoding="utf-8")
         # the recorder closes its bag on SIGTERM; the others may simply die with the launcher
         sig = signal.SIGTERM if spec.name == "recorder" else signal.SIGKILL
         proc = subprocess.Popen([exe] + ros_args(spec, params_file), stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True, env=env, preexec_fn=die_with_launcher(sig))
+                                start_new_session=True, env=node_env, preexec_fn=die_with_launcher(sig))
         stop.children.append(Child(spec, proc, log))
     with open(os.path.join(run_dir, "pids.json"), "w", encoding="utf-8") as fh:
         json.dump({c.spec.name: c.proc.pid for c in stop.children}, fh)
@@ -437,12 +454,15 @@ def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict) -> Outcome
     return Outcome(result["verdict"], result["verdict_line"], result)
 
 
-def run_single_process(nodes, params_file, run_dir, stop: Stop) -> Outcome:
+def run_single_process(nodes, params_file, run_dir, stop: Stop, priority: int | None = None) -> Outcome:
     import importlib
 
     import rclpy
     from dicycle_common.executors import make_executor
 
+    if priority:                          # one process: the whole graph gets it, before DDS starts
+        from dicycle_common.realtime import apply
+        print(f"graph: realtime priority: {apply(priority).message}", flush=True)
     rclpy.init(args=None)
     executor = make_executor()
     instances = []
@@ -549,6 +569,10 @@ def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--params", default=os.path.join(ROOT, "config", "graph.yaml"))
     parser.add_argument("--mode", choices=("lockstep", "realtime"))
+    parser.add_argument("--realtime-priority", type=int, nargs="?", const=50, metavar="PRIO",
+                        help="realtime mode: SCHED_FIFO at PRIO (1-99, default 50) and locked memory for the "
+                             "loop's nodes (plant, frame_imu, estimator, controller); where not permitted they run "
+                             "at normal priority and the run says why")
     parser.add_argument("--duration", type=float, help="simulated time [s]")
     parser.add_argument("--seed", type=int, help="sensor noise seed (frame 2N, rider 2N+1)")
     parser.add_argument("--single-process", action="store_true")
@@ -602,6 +626,12 @@ def main(argv=None) -> int:
     if args.engine == "batch" and (args.single_process or args.without or args.mode == "realtime"):
         parser.error("--engine batch runs the whole graph in lockstep in this process: "
                      "not with --single-process, --without or --mode realtime")
+    if args.realtime_priority is not None:
+        if not 1 <= args.realtime_priority <= 99:
+            parser.error(f"--realtime-priority takes 1..99 (SCHED_FIFO), got {args.realtime_priority}")
+        if args.mode != "realtime" or args.engine == "batch":
+            parser.error("--realtime-priority needs --mode realtime (a lockstep loop waits for its messages, "
+                         "it has no deadlines to keep)")
     if args.engine == "batch" and "foxglove" in args.extra:
         parser.error("--with foxglove serves the graph's DDS topics; the batch engine has none (use --engine graph)")
     try:
@@ -679,7 +709,7 @@ def main(argv=None) -> int:
             os.dup2(log.fileno(), 1)
             os.dup2(log.fileno(), 2)
             try:
-                outcome = run_single_process(nodes, params_file, run_dir, stop)
+                outcome = run_single_process(nodes, params_file, run_dir, stop, args.realtime_priority)
             except ValueError as err:        # ParameterError, SensorError, ...: a node refused its parameters
                 print(f"[graph] bad parameter: {err}", flush=True)
                 outcome = Outcome("bad parameters", f"a node refused its parameters: {err}")
@@ -689,7 +719,7 @@ def main(argv=None) -> int:
                 os.dup2(saved[1], 2)
         logs = [log_path]
     else:
-        outcome = run_processes(nodes, params_file, run_dir, stop, env)
+        outcome = run_processes(nodes, params_file, run_dir, stop, env, args.realtime_priority)
         logs = [c.log.name for c in stop.children]
     wall = time.monotonic() - start
     summary = run_summary(run_dir, outcome, nodes, wall, stop, args, argv)
@@ -710,6 +740,12 @@ def main(argv=None) -> int:
     print(f"[graph] {'stopped by signal' if stop.signal is not None else f'exit code {outcome.exit_code}'} "
           f"after {wall:.1f} s wall{rate}; logs in {run_dir}: {', '.join(os.path.basename(p) for p in logs)}",
           flush=True)
+    if args.realtime_priority:
+        for line in priority_lines(logs):
+            print(f"[graph] {line}", flush=True)
+    if outcome.plant and outcome.plant.get("mode") == "realtime" and outcome.plant.get("deadlines"):
+        from dicycle_plant.verdict import deadline_line
+        print(f"[graph] {deadline_line(outcome.plant['deadlines'])}", flush=True)
     for note in (outcome.plant or {}).get("notes", []):
         print(f"[graph] note: {note}", flush=True)
     print(f"[graph] verdict: {outcome.line} (exit code {outcome.exit_code})", flush=True)

@@ -7,6 +7,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -187,6 +188,27 @@ def test_bag_record_info_and_play(graph, tmp_path):
     assert [m.data for m in got] == [f"m{k}" for k in range(5)]
     none = cli("bag", "record", check=False)
     assert none.returncode == 1 and "give the topics to record" in none.stderr
+
+
+def test_bag_record_with_wall_clock_stamps(graph, tmp_path):
+    """The bag's timestamps are today's date (what a viewer shows); read back, sim time."""
+    from dicycle_analysis.bags import LOG_TIME_OFFSET_KEY, bag_metadata, header_stamp_ns, read_messages
+    bag = tmp_path / "dated"
+    readers = graph.count_subscribers("/state")
+    before = time.time_ns()
+    rec = subprocess.Popen([DICYCLE, "bag", "record", "/state", "-o", str(bag), "--wall-clock-stamps"],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    assert spin_until(graph, lambda: graph.count_subscribers("/state") > readers, timeout=30.0)
+    seen = len(graph.states)
+    assert spin_until(graph, lambda: len(graph.states) >= seen + 50, timeout=30.0)
+    os.killpg(rec.pid, signal.SIGINT)
+    assert rec.wait(timeout=30) in (0, 130), rec.communicate()[0]
+    offset = bag_metadata(bag)["custom_data"][LOG_TIME_OFFSET_KEY]
+    assert before <= offset <= time.time_ns()
+    msgs = list(read_messages(bag))
+    assert len(msgs) >= 40 and all(m.stamp_ns == header_stamp_ns(m.raw) for m in msgs)
+    info = cli("bag", "info", str(bag)).stdout
+    assert time.strftime("%Y", time.gmtime()) in info.split("Start:")[1].splitlines()[0]
 
 
 def test_bag_convert_a_ros1_bag_then_its_info(tmp_path):

@@ -1,7 +1,8 @@
 """Every how-to block of the README runs as written (issue 16, point 4): each ```bash block
 under "## How-tos" is run with bash -e from the project root, its /tmp/ paths moved into a
 temporary folder shared by the blocks (in README order); a graph run longer than 20 s of sim time is cut to 3 s and the protocol to one
-subject and condition (short durations; the rest of each line as written). A line of the block
+subject and condition (short durations), and the Foxglove bridge takes any free port (another
+suite may hold 8765); the rest of each line runs as written. A line of the block
 that is a comment starting with "# [graph]" is output the command must print, and is checked."""
 from __future__ import annotations
 
@@ -29,6 +30,8 @@ def shortened(line: str) -> str:
         line = line.replace(m.group(0), f"--duration {CUT_S}")
     if "scripts/run_experiment.sh" in line and not m:
         line = line.replace("scripts/run_experiment.sh", f"scripts/run_experiment.sh --duration {CUT_S}")
+    if "--with foxglove" in line and "foxglove.port" not in line:   # any free port: another suite may hold 8765
+        line += " -p foxglove.port:=0"
     if "scripts/run_protocol.sh" in line:
         line = line.replace("scripts/run_protocol.sh", "scripts/run_protocol.sh --subjects A --conditions forward_bump")
     return line

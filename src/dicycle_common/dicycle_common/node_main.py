@@ -23,6 +23,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
 from .executors import spin
+from .realtime import PriorityError, from_environment
 
 
 class StopRequest:
@@ -46,6 +47,13 @@ def run_node(name: str, make_node, *, until=None, finish=None, close=None, work=
     work(node, stop) -> exit code runs instead of the spin, for a node that does one job and
     ends (the player); it watches `stop` itself. stop_at_once=False leaves the end after a
     signal to `until` (the recorder drains what still arrives)."""
+    try:                                  # before rclpy's DDS threads, so that they inherit it
+        priority = from_environment()
+    except PriorityError as err:
+        print(f"{name}: bad parameter: {err}", file=sys.stderr)
+        return 2
+    if priority is not None:
+        print(f"{name}: realtime priority: {priority.message}", file=sys.stderr, flush=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = StopRequest()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}

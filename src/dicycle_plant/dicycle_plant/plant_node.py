@@ -16,6 +16,7 @@ import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dicycle_msgs.msg import PlantState, RiderTorque, WheelTorque
+from rclpy.clock import Clock as RclClock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -30,7 +31,7 @@ from .params import ParameterError
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from .simulation import SimulationError
 from dicycle_common.summary import StateCsvWriter
-from .verdict import Deadlines, RunRecord
+from .verdict import Deadlines, RunRecord, deadline_line
 
 IMPORTED = time.monotonic()   # CLOCK_MONOTONIC is one clock for every process: the launcher's timeline uses it
 
@@ -184,7 +185,9 @@ class PlantNode(Node):
 
     def _start_realtime(self):
         self.loop_ready = True
-        self._tick_timer = self.create_timer(self.cfg.control_period, self._realtime_tick)
+        # on the steady clock: the system clock may be stepped (NTP), a period may not
+        self._tick_timer = self.create_timer(self.cfg.control_period, self._realtime_tick,
+                                             clock=RclClock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info("realtime: the loop answered t = 0; the wall clock runs from now")
 
     def _realtime_tick(self):
@@ -286,14 +289,7 @@ class PlantNode(Node):
         """Lockstep: median and p99 [ms] of state publish -> wheel torque of the same stamp from
         t = 1 s. Realtime: the deadline account (docs/verdicts.md)."""
         if not self.lockstep:
-            d = self.deadlines.summary()
-            lat = d["latency"]
-            figures = (f"median {lat['median_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms, max {lat['max_ms']:.3f} ms"
-                       if lat["median_ms"] is not None else "none on time")
-            late = (f" (late by median {d['lateness']['median_ms']:.1f} ms, max {d['lateness']['max_ms']:.1f} ms)"
-                    if d["late"] else "")
-            return (f"deadlines: {d['on_time']} of {d['periods']} periods on their own torque, {d['late']} late"
-                    f"{late}, {d['missed']} missed; on-time latency {figures}")
+            return deadline_line(self.deadlines.summary())
         if not self.latencies:
             return "no torque answered a state from t = 1 s on"
         lat = np.asarray(self.latencies) * 1e3

@@ -134,6 +134,17 @@ class Deadlines:
 
 
 
+def deadline_line(d: dict) -> str:
+    """The realtime deadline account (Deadlines.summary(), plant.json's "deadlines") in one line."""
+    lat = d["latency"]
+    figures = (f"median {lat['median_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms, max {lat['max_ms']:.3f} ms"
+               if lat["median_ms"] is not None else "none on time")
+    late = (f" (late by median {d['lateness']['median_ms']:.1f} ms, max {d['lateness']['max_ms']:.1f} ms)"
+            if d["late"] else "")
+    return (f"deadlines: {d['on_time']} of {d['periods']} periods on their own torque, {d['late']} late"
+            f"{late}, {d['missed']} missed; on-time latency {figures}")
+
+
 def terrain_note(terrain: str, bump_start: float, bump_length: float, x_range) -> str | None:
     """What a run on a bump did with it: crossed it, reached it only, or never reached it (then
     it was a flat-ground run); None on flat ground."""

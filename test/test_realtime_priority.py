@@ -1,0 +1,113 @@
+"""--realtime-priority (issue 15, point 3): SCHED_FIFO and locked memory for the loop's
+processes where permitted, a clean fall-back with the reason where not."""
+from __future__ import annotations
+
+import errno
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT
+from dicycle_common.realtime import ENV, PriorityError, apply, from_environment
+
+GRAPH = os.path.join(ROOT, "scripts", "graph.py")
+
+
+def permitted(*_args):
+    return None
+
+
+def refused(*_args):
+    raise PermissionError(errno.EPERM, "Operation not permitted")
+
+
+@pytest.mark.parametrize("setscheduler, lock_errno, scheduled, locked, said", [
+    (permitted, 0, True, True, "SCHED_FIFO priority 50, memory locked"),
+    (refused, 0, False, True, "SCHED_FIFO 50 not permitted (Operation not permitted: needs root"),
+    (permitted, errno.ENOMEM, True, False, "memory not locked (Cannot allocate memory"),
+    (refused, errno.EPERM, False, False, "normal priority, memory not locked (Operation not permitted"),
+])
+def test_what_is_applied_and_what_is_said(setscheduler, lock_errno, scheduled, locked, said):
+    got = apply(50, setscheduler=setscheduler, mlockall=lambda flags: lock_errno)
+    assert (got.scheduled, got.locked) == (scheduled, locked) and said in got.message, got.message
+
+
+@pytest.mark.parametrize("priority", [0, 100, -1, True, 1.5, "50"])
+def test_priorities_outside_sched_fifo_are_refused(priority):
+    with pytest.raises(PriorityError, match="1..99"):
+        apply(priority, setscheduler=permitted, mlockall=lambda flags: 0)
+
+
+def test_the_environment_names_the_priority():
+    calls = {"setscheduler": permitted, "mlockall": lambda flags: 0}
+    assert from_environment({}, **calls) is None
+    assert from_environment({ENV: "70"}, **calls).priority == 70
+    with pytest.raises(PriorityError, match=ENV):
+        from_environment({ENV: "high"}, **calls)
+
+
+def fifo_permitted() -> bool:
+    probe = subprocess.run([sys.executable, "-c", "import os; os.sched_setscheduler(0, os.SCHED_FIFO, "
+                            "os.sched_param(50))"], capture_output=True)
+    return probe.returncode == 0
+
+
+def run_graph(run_dir, prefix=(), watch=False):
+    """A 4 s realtime graph with --realtime-priority; with watch, the scheduling policy of each
+    node process while it runs (from pids.json)."""
+    proc = subprocess.Popen([*prefix, sys.executable, GRAPH, "--mode", "realtime", "--duration", "4",
+                             "--realtime-priority", "--run-dir", str(run_dir)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    policies = {}
+    plant_log = run_dir / "plant.log"
+    deadline = time.monotonic() + 60
+    while watch and proc.poll() is None and time.monotonic() < deadline:
+        # every node has started (the loop answered t = 0), so each set its policy already
+        if plant_log.exists() and "the loop answered t = 0" in plant_log.read_text(errors="replace"):
+            for name, pid in json.loads((run_dir / "pids.json").read_text()).items():
+                policies[name] = os.sched_getscheduler(pid)
+            break
+        try:
+            proc.wait(timeout=0.05)
+        except subprocess.TimeoutExpired:
+            pass
+    out = proc.communicate(timeout=120)[0]
+    return proc.returncode, out, policies
+
+
+def test_the_loop_runs_sched_fifo_where_permitted(tmp_path):
+    code, out, policies = run_graph(tmp_path, watch=True)
+    assert code == 0 and "verdict: balanced" in out, out
+    if not fifo_permitted():
+        assert out.count("not permitted") == 4, out
+        return
+    for name in ("plant", "frame_imu", "estimator", "controller"):
+        assert f"[graph] {name}: realtime priority: SCHED_FIFO priority 50, memory locked" in out, out
+        assert policies[name] == os.SCHED_FIFO, (name, policies)
+    assert policies["rider_imu"] == os.SCHED_OTHER                   # off the loop: left alone
+    assert "deadlines:" in out
+
+
+@pytest.mark.skipif(shutil.which("setpriv") is None, reason="setpriv (util-linux) drops the capabilities")
+def test_without_permission_the_run_goes_on_at_normal_priority_and_says_why(tmp_path):
+    drop = ["setpriv", "--inh-caps=-sys_nice,-ipc_lock", "--bounding-set=-sys_nice,-ipc_lock", "prlimit",
+            "--rtprio=0", "--memlock=65536", "--"]
+    code, out, _ = run_graph(tmp_path, prefix=drop)
+    assert code == 0 and "verdict: balanced" in out, out
+    for name in ("plant", "frame_imu", "estimator", "controller"):
+        line = next(ln for ln in out.splitlines() if ln.startswith(f"[graph] {name}: realtime priority:"))
+        assert "SCHED_FIFO 50 not permitted" in line and "normal priority" in line and "memory not locked" in line
+
+
+def test_the_option_needs_realtime_mode(tmp_path):
+    out = subprocess.run([sys.executable, GRAPH, "--realtime-priority", "--run-dir", str(tmp_path)],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "needs --mode realtime" in out.stderr
+    out = subprocess.run([sys.executable, GRAPH, "--mode", "realtime", "--realtime-priority", "120",
+                          "--run-dir", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "1..99" in out.stderr
