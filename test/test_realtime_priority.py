@@ -111,3 +111,57 @@ def test_the_option_needs_realtime_mode(tmp_path):
     out = subprocess.run([sys.executable, GRAPH, "--mode", "realtime", "--realtime-priority", "120",
                           "--run-dir", str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "1..99" in out.stderr
+
+
+# ---- torque_timing 'arrival': the latency becomes part of the simulated loop -------------------
+@pytest.mark.parametrize("arrivals, held, segments, last", [
+    ([], 1.0, [(10, 1.0)], 1.0),                                   # nothing arrived: the held torque
+    ([(0.0025, 5.0)], 1.0, [(3, 1.0), (7, 5.0)], 5.0),             # 2.5 ms after the tick: from step 3
+    ([(0.003, 5.0)], 1.0, [(3, 1.0), (7, 5.0)], 5.0),              # exactly on a step boundary
+    ([(-0.001, 5.0)], 1.0, [(10, 5.0)], 5.0),                      # before the period began
+    ([(0.0025, 5.0), (0.0071, -2.0)], 1.0, [(3, 1.0), (5, 5.0), (2, -2.0)], -2.0),
+    ([(0.0025, 5.0), (0.0026, 6.0)], 1.0, [(3, 1.0), (7, 6.0)], 6.0),   # two in one step: the later
+    ([(0.0125, 5.0)], 1.0, [(10, 1.0)], 5.0),                      # after the period: the next one's
+])
+def test_arrival_segments(arrivals, held, segments, last):
+    from dicycle_plant.loop import arrival_segments
+    assert arrival_segments(arrivals, 0.0, held, 10, 0.01) == (segments, last)
+
+
+def test_a_split_period_integrates_as_its_pieces():
+    """step_segments with one piece is step() to the bit, and a split is the two advances."""
+    from dicycle_plant.config import PlantConfig
+    from dicycle_plant.loop import PlantLoop
+    import yaml
+    with open(os.path.join(ROOT, "src", "dicycle_plant", "config", "plant.yaml"), encoding="utf-8") as fh:
+        values = yaml.safe_load(fh)["/**"]["ros__parameters"]
+    cfg = PlantConfig.from_values({**values, "mode": "realtime", "torque_timing": "arrival"})
+    a, b, c = PlantLoop(cfg), PlantLoop(cfg), PlantLoop(cfg)
+    a.step(3.0)
+    b.step_segments([(10, 3.0)])
+    assert (a.sim.x == b.sim.x).all() and a.k == b.k == 1
+    c.step_segments([(3, 0.0), (7, 3.0)])
+    assert not (c.sim.x == a.sim.x).all()
+    with pytest.raises(ValueError, match="must split"):
+        c.step_segments([(3, 0.0), (3, 1.0)])
+
+
+def test_arrival_timing_is_realtime_only():
+    from dicycle_plant.config import PlantConfig
+    from dicycle_plant.params import ParameterError
+    import yaml
+    with open(os.path.join(ROOT, "src", "dicycle_plant", "config", "plant.yaml"), encoding="utf-8") as fh:
+        values = yaml.safe_load(fh)["/**"]["ros__parameters"]
+    with pytest.raises(ParameterError, match="torque_timing 'arrival' needs mode 'realtime'"):
+        PlantConfig.from_values({**values, "torque_timing": "arrival"})
+    with pytest.raises(ParameterError, match="torque_timing must be one of"):
+        PlantConfig.from_values({**values, "torque_timing": "later"})
+
+
+def test_a_realtime_run_with_arrival_timing_balances_and_says_so(tmp_path):
+    out = subprocess.run([sys.executable, GRAPH, "--mode", "realtime", "--duration", "3", "--run-dir", str(tmp_path),
+                          "-p", "plant.torque_timing:=arrival"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and "verdict: balanced" in out.stdout, out.stdout + out.stderr
+    plant = json.loads((tmp_path / "plant.json").read_text())
+    assert plant["torque_timing"] == "arrival" and plant["deadlines"]["on_time"] >= 250
+    assert "[graph] deadlines:" in out.stdout

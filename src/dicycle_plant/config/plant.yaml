@@ -27,6 +27,7 @@
     max_wheel_torque: 400.0      # commands beyond this magnitude are rejected [N·m]
     max_rider_torque: 400.0      # rider torques beyond this magnitude are rejected [N·m]
     input_timeout: 0.5           # realtime: a torque older than this is dropped to 0 [s]
+    torque_timing: hold          # realtime: "hold" (a period runs on the torque held at its tick) or "arrival" (each torque from the physics step after it arrived)
     rider_timeout: 0.5           # a rider torque older than this (sim time) falls back to 0 [s]
     resend_period: 0.2           # lockstep: republish the waiting state after this wall time [s]
     frame_id: world

@@ -39,6 +39,8 @@ PARAMETERS = {
     "max_wheel_torque": (float, "N·m", "wheel torque commands beyond this are rejected", 0.0, 1e4),
     "max_rider_torque": (float, "N·m", "rider torques beyond this are rejected", 0.0, 1e4),
     "input_timeout": (float, "s", "realtime: torque older than this (wall) is dropped to 0", 0.001, 60.0),
+    "torque_timing": (str, "", "realtime: 'hold' (a period runs on the torque held at its tick) or 'arrival' "
+                      "(each torque acts from the physics step after it arrived: the latency is simulated)", None, None),
     "rider_timeout": (float, "s", "rider torque older than this (sim time) falls back to 0", 0.001, 1e6),
     "resend_period": (float, "s", "lockstep: republish the waiting state after this wall time", 0.01, 60.0),
     "frame_id": (str, "", "frame_id of published messages", None, None),
@@ -73,7 +75,7 @@ PARAMETERS = {
 
 CHOICES = {"model": ("full", "simplified"), "mode": ("lockstep", "realtime"),
            "rider_model": ("passive", "postural"), "external_rider": ("add", "replace"),
-           "terrain": ("flat", "bump"), "rider": tuple("ABCDEFG")}
+           "terrain": ("flat", "bump"), "rider": tuple("ABCDEFG"), "torque_timing": ("hold", "arrival")}
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,7 @@ class PlantConfig:
     max_wheel_torque: float
     max_rider_torque: float
     input_timeout: float
+    torque_timing: str
     rider_timeout: float
     resend_period: float
     frame_id: str
@@ -138,6 +141,9 @@ class PlantConfig:
         for name in PARAMETERS:
             clean[name] = check_value(name, values[name])
         cfg = cls(**clean)
+        if cfg.torque_timing == "arrival" and cfg.mode != "realtime":
+            raise ParameterError("torque_timing 'arrival' needs mode 'realtime': a lockstep period has no "
+                                 "arrival instant (it waits for its torque)")
         cfg.model_params()  # cross-parameter checks (e.g. bump against wheel radius)
         cfg.postural_params()
         return cfg

@@ -147,3 +147,32 @@ class PlantLoop:
         tau_h, tau_p = self._rider_inputs()
         self.sim.advance(self.steps_per_period, (wheel_torque, tau_h, tau_p))
         self.k += 1
+
+    def step_segments(self, segments) -> None:
+        """Integrate period k with the wheel torque piecewise constant: segments = [(physics steps,
+        torque [N·m]), ...] summing to the period's steps (realtime torque_timing 'arrival'); k -> k + 1."""
+        if sum(n for n, _ in segments) != self.steps_per_period or any(n < 0 for n, _ in segments):
+            raise ValueError(f"segments {segments!r} must split the period's {self.steps_per_period} steps")
+        tau_h, tau_p = self._rider_inputs()
+        for n, torque in segments:
+            if n:
+                self.sim.advance(n, (torque, tau_h, tau_p))
+        self.k += 1
+
+
+def arrival_segments(arrivals, start: float, held: float, steps: int, period: float):
+    """Realtime torque_timing 'arrival': the period beginning at wall time `start` [s] as
+    (physics steps, torque [N·m]) segments. The torque `held` acts until the first arrival, and
+    each torque of `arrivals` [(wall time [s], torque [N·m]), ...] from the first physics step
+    that begins after it arrived; returns (segments, the torque in force at the period's end)."""
+    dt = period / steps
+    segments, done, torque = [], 0, held
+    for wall, value in arrivals:
+        k = min(steps, max(0, math.ceil((wall - start) / dt - 1e-9)))
+        if k > done:
+            segments.append((k - done, torque))
+            done = k
+        torque = value
+    if done < steps:
+        segments.append((steps - done, torque))
+    return segments, torque

@@ -31,6 +31,7 @@ from .params import ParameterError
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from .simulation import SimulationError
 from dicycle_common.summary import StateCsvWriter
+from .loop import arrival_segments
 from .verdict import Deadlines, RunRecord, deadline_line
 
 IMPORTED = time.monotonic()   # CLOCK_MONOTONIC is one clock for every process: the launcher's timeline uses it
@@ -139,6 +140,8 @@ class PlantNode(Node):
         if not self.lockstep:
             self.loop.wheel_torque = msg.torque
             self._last_wheel_wall = now
+            if self.loop_ready:
+                self._arrivals.append((now, msg.torque))
             if not self.loop_ready:
                 self._start_realtime()
             elif stamp < self.loop.stamp_ns:
@@ -171,9 +174,12 @@ class PlantNode(Node):
         self._advance(torque)
 
     # ---- stepping -------------------------------------------------------------------------
-    def _advance(self, torque: float):
+    def _advance(self, torque: float, segments=None):
         try:
-            self.loop.step(torque)
+            if segments is None:
+                self.loop.step(torque)
+            else:
+                self.loop.step_segments(segments)
         except SimulationError as err:
             self.failed = str(err)
             self.get_logger().error(f"simulation stopped: {err}")
@@ -185,6 +191,9 @@ class PlantNode(Node):
 
     def _start_realtime(self):
         self.loop_ready = True
+        self._tick_wall = time.monotonic()      # wall time the current period began (its state went out)
+        self._arrivals = []                     # (wall time, torque) accepted during the current period
+        self._applied_torque = self.loop.wheel_torque
         # on the steady clock: the system clock may be stepped (NTP), a period may not
         self._tick_timer = self.create_timer(self.cfg.control_period, self._realtime_tick,
                                              clock=RclClock(clock_type=ClockType.STEADY_TIME))
@@ -200,7 +209,15 @@ class PlantNode(Node):
             self._last_wheel_wall = None
             self.get_logger().warn("wheel torque timed out: holding 0 N·m", throttle_duration_sec=1.0)
         self.deadlines.ran(self.loop.stamp_ns, self.loop.last_wheel_stamp_ns == self.loop.stamp_ns, now)
-        self._advance(self.loop.wheel_torque if fresh else 0.0)
+        segments = None
+        if self.cfg.torque_timing == "arrival" and fresh:
+            segments, self._applied_torque = arrival_segments(
+                self._arrivals, self._tick_wall, self._applied_torque, self.loop.steps_per_period,
+                self.cfg.control_period)
+        elif not fresh:
+            self._applied_torque = 0.0
+        self._tick_wall, self._arrivals = now, []
+        self._advance(self.loop.wheel_torque if fresh else 0.0, segments)
 
     def _check_stall(self):
         """No configuration can hang the run: the t = 0 state unanswered for start_timeout, or

@@ -210,7 +210,7 @@ class RunRecord:
         verdict = self.verdict or Verdict("stalled", t_end, failed or "not finished")
         out = {"verdict": verdict.kind, "verdict_line": verdict.line,
                "exit_code": 1 if failed else verdict.exit_code,
-               "t_end_s": t_end, "periods": loop.k, "mode": cfg.mode,
+               "t_end_s": t_end, "periods": loop.k, "mode": cfg.mode, "torque_timing": cfg.torque_timing,
                "wheel_commands": {"accepted": c.wheel.accepted, "rejected": dict(c.wheel.rejected)},
                "rider_commands": {"accepted": c.rider.accepted, "rejected": dict(c.rider.rejected)},
                "wheel_torque_timeouts": c.wheel_timeouts, "rider_torque_timeouts": c.rider_timeouts,
