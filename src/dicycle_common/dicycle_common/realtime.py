@@ -1,8 +1,9 @@
 """Realtime priority for the loop's processes (graph.py --realtime-priority), free of ROS.
 
 Each node of the loop calls ``from_environment()`` first thing, before rclpy starts its DDS
-threads: the calling thread goes to SCHED_FIFO at the given priority, and every thread it
-creates afterwards inherits it (glibc's default, PTHREAD_INHERIT_SCHED); its memory is locked
+threads: the calling thread and the threads already running go to SCHED_FIFO at the given
+priority, and every thread created afterwards inherits it (glibc's default,
+PTHREAD_INHERIT_SCHED); its memory is locked
 (mlockall, current and future pages), so a page fault cannot stall a period. Where either is
 not permitted (no root, no CAP_SYS_NICE / CAP_IPC_LOCK, `ulimit -r` / `ulimit -l` too low) the
 process keeps running at normal priority and the message says what was refused and why.
@@ -36,6 +37,14 @@ def _libc_mlockall(flags: int) -> int:
     return 0 if libc.mlockall(flags) == 0 else ctypes.get_errno()
 
 
+def threads() -> list:
+    """The thread ids of this process (Linux /proc; none elsewhere)."""
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return []
+
+
 def check_priority(priority) -> int:
     if isinstance(priority, bool) or not isinstance(priority, int) or not 1 <= priority <= 99:
         raise PriorityError(f"realtime priority must be an integer in 1..99 (SCHED_FIFO), got {priority!r}")
@@ -47,6 +56,13 @@ def apply(priority: int, setscheduler=os.sched_setscheduler, mlockall=_libc_mloc
     check_priority(priority)
     try:
         setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        # threads that exist already (the math libraries' pools, started at import): a thread at
+        # normal priority that holds the GIL when a busy process preempts it would stall the loop
+        for tid in threads():
+            try:
+                setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:
+                pass                     # a thread that ended meanwhile
         scheduled, sched_text = True, f"SCHED_FIFO priority {priority}"
     except PermissionError as err:
         scheduled = False
