@@ -19,6 +19,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 BUSY = "while True:\n    pass\n"
@@ -52,12 +53,17 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="simulated (= wall) time of each run [s]")
     args = ap.parse_args()
     results = {}
+    started, runs = time.monotonic(), 4
     with tempfile.TemporaryDirectory() as tmp:
         for load in ("idle", "two busy loops"):
             hogs = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(2)] if load != "idle" else []
             try:
                 for priority in (False, True):
                     label = f"{load}, {'SCHED_FIFO 50 + mlock' if priority else 'normal priority'}"
+                    done = len(results)
+                    eta = ((time.monotonic() - started) / done * (runs - done)) if done else runs * (args.duration + 5)
+                    print(f"run {done + 1} of {runs}: {label} ({args.duration:g} s; all done in about {eta:.0f} s)",
+                          file=sys.stderr, flush=True)
                     run_dir = os.path.join(tmp, label.replace(" ", "_").replace(",", "").replace("+", ""))
                     results[label] = realtime_run(run_dir, args.duration, priority)
                     print(row(label, results[label]), flush=True)

@@ -88,3 +88,18 @@ def finish(proc, timeout):
         out, _ = proc.communicate(timeout=15)
         pytest.fail(f"graph did not finish in {timeout} s:\n{out}")
     return proc.returncode, out
+
+
+def wait_for_rows(proc, run_dir, rows, timeout):
+    """Block on the graph process until its state.csv holds `rows` rows: each wait is on the
+    process itself (20 ms at most), so a graph that ends early fails the test at once."""
+    deadline = time.monotonic() + timeout
+    from graph import state_rows
+    while state_rows(run_dir) <= rows:
+        try:
+            proc.wait(timeout=0.02)
+        except subprocess.TimeoutExpired:
+            if time.monotonic() > deadline:
+                pytest.fail(f"timed out after {timeout} s waiting for {rows} periods")
+            continue
+        pytest.fail(f"the graph ended (exit {proc.returncode}) before {rows} periods:\n{proc.communicate()[0]}")

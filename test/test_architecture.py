@@ -46,7 +46,7 @@ def modules_of(package):
 
 
 def test_every_module_is_either_pure_or_a_node_or_named_glue():
-    glue = {"dicycle_common": {"ros_params", "executors", "node_main", "output_gate"}, "dicycle_batch": {"bag"},
+    glue = {"dicycle_common": {"ros_params", "executors", "node_main", "output_gate", "qos"}, "dicycle_batch": {"bag"},
             "dicycle_cli": {"graph_verbs", "bag_verbs", "main"}}
     for package in PURE:
         listed = set(PURE[package]) | set(NODES.get(package, ())) | glue.get(package, set())

@@ -324,3 +324,28 @@ def test_the_player_refuses_a_bag_whose_messages_do_not_deserialise(tmp_path):
     assert out.returncode == 2, text
     assert "1 of 5 messages do not deserialise" in text and "/state" in text and "t = 3.000000 s" in text
     assert "published" not in text
+
+
+def test_a_recorder_starved_for_350_periods_loses_nothing(tmp_path):
+    """The recorder stopped (SIGSTOP, as a process starved of CPU) while the lockstep loop runs
+    350 periods on: once it runs again, every period of every loop topic is in the bag, because
+    the writers keep that much history for it (dicycle_common.qos.OUTPUT_DEPTH)."""
+    import signal as sig
+    from ros_helpers import finish, graph_process, wait_for_rows
+    from graph import state_rows
+    run, bag = tmp_path / "run", tmp_path / "run" / "bag"
+    proc = graph_process(run, "--duration", "8", "--seed", "4", "--record", str(bag))
+    wait_for_rows(proc, run, 100, timeout=120)
+    recorder = json.loads((run / "pids.json").read_text())["recorder"]
+    os.kill(recorder, sig.SIGSTOP)
+    try:
+        wait_for_rows(proc, run, state_rows(run) + 350, timeout=120)
+    finally:
+        os.kill(recorder, sig.SIGCONT)
+    code, out = finish(proc, 180)
+    assert code == 0, out
+    periods = set(range(0, 801 * 10_000_000, 10_000_000))
+    stamps = stamps_by_topic(bag)
+    for topic in ("/state", "/clock", "/imu/data_raw", "/rider/imu/data_raw", "/wheel_encoder", "/tilt",
+                  "/imu/data", "/wheel_torque"):
+        assert set(stamps[topic]) == periods, (topic, len(periods - set(stamps[topic])))

@@ -16,8 +16,8 @@ from dicycle_msgs.msg import PlantState, RiderTorque, WheelTorque
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from graph import process_alive, state_rows
-from ros_helpers import executable, finish, graph_process, node_process, spin_until
+from graph import process_alive
+from ros_helpers import executable, finish, graph_process, node_process, spin_until, wait_for_rows
 
 from dicycle_analysis.bags import custom_data, read_messages
 
@@ -52,20 +52,6 @@ def summary(run_dir):
 def rows(run_dir):
     from dicycle_common.summary import read_state_csv
     return read_state_csv(run_dir / "state.csv")
-
-
-def wait_for_rows(proc, run_dir, rows, timeout):
-    """Block on the graph process until its state.csv holds `rows` rows: each wait is on the
-    process itself (20 ms at most), so a graph that ends early fails the test at once."""
-    deadline = time.monotonic() + timeout
-    while state_rows(run_dir) <= rows:
-        try:
-            proc.wait(timeout=0.02)
-        except subprocess.TimeoutExpired:
-            if time.monotonic() > deadline:
-                pytest.fail(f"timed out after {timeout} s waiting for {rows} periods")
-            continue
-        pytest.fail(f"the graph ended (exit {proc.returncode}) before {rows} periods:\n{proc.communicate()[0]}")
 
 
 def wait_exited(pids, timeout) -> list:

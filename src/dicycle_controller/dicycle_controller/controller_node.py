@@ -21,6 +21,7 @@ import sys
 import time
 
 from dicycle_msgs.msg import ControllerStatus, RiderTorque, TiltEstimate, WheelTorque
+from dicycle_common.qos import reliable_input, reliable_output
 from dicycle_common.output_gate import OutputGate, parse_wait_readers
 from dicycle_common.errors import ParameterError
 from dicycle_common.controller_states import BALANCED
@@ -29,7 +30,6 @@ from dicycle_common.ros_params import declare_from_table, package_defaults
 from rcl_interfaces.msg import SetParametersResult
 from dicycle_common.node_main import node_main
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, UInt8
@@ -66,9 +66,9 @@ class ControllerNode(Node):
         self.plant_seen = False             # a wheel_torque reader was matched once
         self.run_over = False
 
-        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        self.torque_pub = self.create_publisher(WheelTorque, "wheel_torque", reliable)
-        self.status_pub = self.create_publisher(ControllerStatus, "controller_status", reliable)
+        reliable = reliable_input()
+        self.torque_pub = self.create_publisher(WheelTorque, "wheel_torque", reliable_output())
+        self.status_pub = self.create_publisher(ControllerStatus, "controller_status", reliable_output())
         wanted = parse_wait_readers(self.values["wait_readers"], ("wheel_torque", "controller_status"))
         self.gate = OutputGate(self, wanted, {"wheel_torque": self.torque_pub, "controller_status": self.status_pub},
                                lambda: (self.create_subscription(TiltEstimate, "tilt", self._on_tilt, reliable),

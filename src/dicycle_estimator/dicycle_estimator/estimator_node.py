@@ -16,9 +16,10 @@ import time
 
 import numpy as np
 from dicycle_msgs.msg import TiltEstimate
+from dicycle_common.qos import reliable_input, reliable_output
 from dicycle_common.node_main import node_main
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState
 
 from dicycle_common.output_gate import OutputGate, parse_wait_readers
@@ -46,9 +47,9 @@ class EstimatorNode(Node):
         self._resets_logged = 0
         self._rate_warned = False
         refuse_live_changes(self, "estimator parameters {names} are fixed; restart the node")
-        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        self.tilt_pub = self.create_publisher(TiltEstimate, "tilt", reliable)
-        self.imu_pub = self.create_publisher(Imu, "imu/data", reliable)
+        reliable = reliable_input()
+        self.tilt_pub = self.create_publisher(TiltEstimate, "tilt", reliable_output())
+        self.imu_pub = self.create_publisher(Imu, "imu/data", reliable_output())
         self._reliable = reliable
         wanted = parse_wait_readers(values["wait_readers"], ("tilt", "imu/data"))
         self.gate = OutputGate(self, wanted, {"tilt": self.tilt_pub, "imu/data": self.imu_pub}, self._open_inputs)

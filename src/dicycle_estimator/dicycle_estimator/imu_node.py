@@ -13,9 +13,9 @@ from __future__ import annotations
 import sys
 
 from dicycle_msgs.msg import PlantState
+from dicycle_common.qos import reliable_input, reliable_output
 from dicycle_common.node_main import node_main
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
 from dicycle_common.output_gate import OutputGate
@@ -38,9 +38,9 @@ class ImuNode(Node):
         self.accel_var = self.cfg.imu.accel_variance()
         self.rate_var = self.cfg.imu.gyro_variance()
         refuse_live_changes(self, "imu parameters {names} are fixed; restart the node")
-        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        self.pub = self.create_publisher(Imu, "imu/data_raw", reliable)
-        self.enc_pub = (self.create_publisher(JointState, "wheel_encoder", reliable)
+        reliable = reliable_input()
+        self.pub = self.create_publisher(Imu, "imu/data_raw", reliable_output())
+        self.enc_pub = (self.create_publisher(JointState, "wheel_encoder", reliable_output())
                         if self.cfg.publish_encoder else None)
         # subscribes to state (the plant's start gate counts it) once its outputs have their readers
         self.gate = OutputGate(self, self.cfg.wait_readers, {"imu/data_raw": self.pub, "wheel_encoder": self.enc_pub},

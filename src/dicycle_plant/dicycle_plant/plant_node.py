@@ -19,10 +19,10 @@ from dicycle_msgs.msg import PlantState, RiderTorque, WheelTorque
 from rclpy.clock import Clock as RclClock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from .config import PARAMETERS, PlantConfig
+from dicycle_common.qos import reliable_input, reliable_output
 from dicycle_common.node_main import node_main
 from .loop import NS, PlantLoop
 from .messages import from_time, state_message, to_time
@@ -52,9 +52,9 @@ class PlantNode(Node):
 
         # endpoints first: DDS matches them with the other nodes while numba loads the simulator
         # (0.5-0.7 s); no callback runs before the node spins
-        reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        self.state_pub = self.create_publisher(PlantState, "state", reliable)
-        self.clock_pub = self.create_publisher(Clock, "/clock", reliable)
+        reliable = reliable_input()
+        self.state_pub = self.create_publisher(PlantState, "state", reliable_output())
+        self.clock_pub = self.create_publisher(Clock, "/clock", reliable_output())
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.wheel_sub = self.create_subscription(WheelTorque, "wheel_torque", self._on_wheel_torque, reliable)
         self.create_subscription(RiderTorque, "rider_torque", self._on_rider_torque, reliable)
