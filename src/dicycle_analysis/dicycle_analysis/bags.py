@@ -18,6 +18,7 @@
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sqlite3
@@ -69,9 +70,15 @@ def dicycle_msg_dir() -> str:
 
 
 def dicycle_typestore(msg_dir: str | None = None):
-    """The ROS 2 Jazzy typestore with dicycle_msgs registered from their .msg files."""
+    """The ROS 2 Jazzy typestore with dicycle_msgs registered from their .msg files, built once
+    per process and folder (30 ms each time, once per bag of a protocol before); shared, so
+    read it only: a caller that registers more types builds its own store."""
+    return _typestore(msg_dir or dicycle_msg_dir())
+
+
+@functools.lru_cache(maxsize=None)
+def _typestore(msg_dir: str):
     store = get_typestore(Stores.ROS2_JAZZY)
-    msg_dir = msg_dir or dicycle_msg_dir()
     types = {}
     for fname in sorted(os.listdir(msg_dir)):
         if fname.endswith(".msg"):

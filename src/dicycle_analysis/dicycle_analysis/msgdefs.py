@@ -9,6 +9,7 @@ replaced by the file it came from, when that file is installed.
 """
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
@@ -17,12 +18,17 @@ SEPARATOR = "=" * 80
 
 def installed_msg_text(msgtype: str) -> str | None:
     """The text of 'pkg/msg/Name' (or 'pkg/Name') as installed under its package's share
-    folder on AMENT_PREFIX_PATH; None when no such file is installed."""
+    folder on AMENT_PREFIX_PATH; None when no such file is installed (read once per process)."""
+    return _installed(msgtype, os.environ.get("AMENT_PREFIX_PATH", ""))
+
+
+@functools.lru_cache(maxsize=None)
+def _installed(msgtype: str, prefixes: str) -> str | None:
     parts = msgtype.split("/")
     if len(parts) not in (2, 3):
         return None
     pkg, name = parts[0], parts[-1]
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+    for prefix in prefixes.split(os.pathsep):
         path = Path(prefix, "share", pkg, "msg", f"{name}.msg")
         if prefix and path.is_file():
             return path.read_text(encoding="utf-8")
