@@ -31,7 +31,7 @@ import numpy as np
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RUNS = os.environ.get("DICYCLE_RUNS") or os.path.join(ROOT, "runs")   # where run folders go by default
+RUNS = workspace_env.RUNS
 SCENARIOS = os.path.join(ROOT, "config", "scenarios")
 CONDITIONS = ("forward_flat", "backward_flat", "forward_bump", "backward_bump", "rapid_stop")
 SUBJECTS = tuple("ABCDEFG")

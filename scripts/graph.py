@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RUNS = os.environ.get("DICYCLE_RUNS") or os.path.join(ROOT, "runs")   # where run folders go by default
+RUNS = workspace_env.RUNS
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
 from network import MODES, network_env  # noqa: E402
 
@@ -381,9 +381,11 @@ def state_rows(run_dir) -> int:
     """Rows the plant has written to the run's state.csv so far (0 before it exists)."""
     try:
         with open(os.path.join(run_dir, "state.csv")) as fh:
-            return max(sum(1 for _ in fh) - 2, 0)        # names and units (dicycle_common.summary)
+            lines = sum(1 for _ in fh)
     except OSError:
         return 0
+    from dicycle_common.summary import CSV_HEADER_LINES
+    return max(lines - CSV_HEADER_LINES, 0)
 
 
 def failure_reason(log_path: str) -> str:
@@ -627,9 +629,12 @@ def main(argv=None) -> int:
         parser.error("--engine batch runs the whole graph in lockstep in this process: "
                      "not with --single-process, --without or --mode realtime")
     if args.realtime_priority is not None:
-        if not 1 <= args.realtime_priority <= 99:
-            parser.error(f"--realtime-priority takes 1..99 (SCHED_FIFO), got {args.realtime_priority}")
-        if args.mode != "realtime" or args.engine == "batch":
+        from dicycle_common.realtime import PriorityError, check_priority
+        try:
+            check_priority(args.realtime_priority)
+        except PriorityError as err:
+            parser.error(f"--realtime-priority: {err}")
+        if args.mode != "realtime":
             parser.error("--realtime-priority needs --mode realtime (a lockstep loop waits for its messages, "
                          "it has no deadlines to keep)")
     if args.engine == "batch" and "foxglove" in args.extra:

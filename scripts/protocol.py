@@ -28,7 +28,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import experiment  # noqa: E402
 
 ROOT = experiment.ROOT
-RUNS = os.environ.get("DICYCLE_RUNS") or os.path.join(ROOT, "runs")   # where run folders go by default
+RUNS = workspace_env.RUNS
 
 
 def warm_worker() -> None:

@@ -14,6 +14,7 @@ import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VENV_PYTHON = os.path.join(ROOT, ".venv", "bin", "python")
+RUNS = os.environ.get("DICYCLE_RUNS") or os.path.join(ROOT, "runs")   # where run folders go by default
 
 
 def in_workspace() -> bool:
@@ -29,7 +30,7 @@ def workspace_environment() -> dict:
 
 
 def ensure() -> None:
-    if in_workspace() or __name__ == "__main__":
+    if in_workspace():
         return
     if not (os.path.exists(VENV_PYTHON) and os.path.exists(os.path.join(ROOT, "install", "setup.bash"))):
         subprocess.run(["bash", os.path.join(ROOT, "scripts", "setup.sh")], check=True, stdout=sys.stderr)

@@ -103,3 +103,17 @@ def wait_for_rows(proc, run_dir, rows, timeout):
                 pytest.fail(f"timed out after {timeout} s waiting for {rows} periods")
             continue
         pytest.fail(f"the graph ended (exit {proc.returncode}) before {rows} periods:\n{proc.communicate()[0]}")
+
+
+def store_from_definitions(definitions) -> object:
+    """A rosbags typestore built only from ros2msg definitions {msgtype: definition text}, as a
+    viewer builds one from a bag or a Foxglove channel: nothing registered beforehand."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    from dicycle_analysis.msgdefs import definition_sections
+    store, types = get_typestore(Stores.EMPTY), {}
+    for msgtype, definition in definitions.items():
+        for name, text in definition_sections(definition).items():
+            full = msgtype if not name else (name if name.count("/") == 2 else name.replace("/", "/msg/"))
+            types.update(get_types_from_msg(text, full))
+    store.register(types)
+    return store

@@ -9,13 +9,13 @@ import re
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
 from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
 
 from dicycle_analysis.bags import (DICYCLE_TOPICS, LOG_TIME_OFFSET_KEY, BagWriter, annotate, bag_metadata,
                                    dicycle_typestore, read_messages, salvage)
 from dicycle_analysis.msgdefs import definition_sections as sections, installed_msg_text, message_definition
+from ros_helpers import store_from_definitions
 
 STORE = dicycle_typestore()
 TYPES = sorted(set(DICYCLE_TOPICS.values()))
@@ -31,13 +31,7 @@ def test_each_definition_is_the_installed_files_and_parses_to_the_same_type(msgt
     for name, text in list(parts.items())[1:]:
         assert text == installed_msg_text(name), name
     # parsed back from the text alone, the types hash as the registered ones do (RIHS01)
-    fresh = get_typestore(Stores.EMPTY)
-    types = get_types_from_msg(parts[""], msgtype)
-    for name, text in list(parts.items())[1:]:
-        full = name if name.count("/") == 2 else name.replace("/", "/msg/")
-        types.update(get_types_from_msg(text, full))
-    fresh.register(types)
-    assert fresh.hash_rihs01(msgtype) == STORE.hash_rihs01(msgtype)
+    assert store_from_definitions({msgtype: definition}).hash_rihs01(msgtype) == STORE.hash_rihs01(msgtype)
 
 
 def test_the_dicycle_definitions_keep_their_units():

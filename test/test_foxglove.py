@@ -14,11 +14,10 @@ import sys
 import time
 
 import pytest
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from conftest import ROOT
+from ros_helpers import store_from_definitions
 from dicycle_analysis.bags import DICYCLE_TOPICS, dicycle_typestore
-from dicycle_analysis.msgdefs import definition_sections as sections
 from dicycle_foxglove.client_input import (RIDER_TORQUE, TWIST, ClientChannel, ClientInputError, accept_channel,
                                            decode)
 from dicycle_foxglove.layout import layout_json
@@ -101,17 +100,6 @@ def test_the_shipped_layout_is_the_generated_one_and_names_real_fields():
             assert field.split(".")[0] in fields, (topic, field)
 
 
-def store_from_schemas(channels) -> object:
-    """A typestore built only from what the server advertised (as a viewer builds it)."""
-    store, types = get_typestore(Stores.EMPTY), {}
-    for ch in channels:
-        for name, text in sections(ch["schema"]).items():
-            full = ch["schemaName"] if not name else (name if name.count("/") == 2 else name.replace("/", "/msg/"))
-            types.update(get_types_from_msg(text, full))
-    store.register(types)
-    return store
-
-
 async def session(url: str, push: float, deadline: float) -> dict:
     import websockets
     out = {"states": [], "tilts": 0, "statuses": []}
@@ -125,7 +113,7 @@ async def session(url: str, push: float, deadline: float) -> dict:
                 channels += msg["channels"]
         out["channels"] = channels
         by_topic = {c["topic"]: c for c in channels}
-        store = store_from_schemas(channels)
+        store = store_from_definitions({c["schemaName"]: c["schema"] for c in channels})   # as a viewer
         subs = {1: "/state", 2: "/tilt"}
         await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
             {"id": k, "channelId": by_topic[t]["id"]} for k, t in subs.items()]}))
@@ -168,10 +156,14 @@ def test_a_websocket_client_watches_the_graph_and_pushes_the_rider(tmp_path):
          "-p", "plant.external_rider:=replace"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
-        start = time.monotonic()
+        deadline = time.monotonic() + 60
         while not (port_file.exists() and port_file.read_text().strip()):
-            assert proc.poll() is None and time.monotonic() - start < 60, proc.communicate()[0] if proc.poll() else "no port"
-            time.sleep(0.05)
+            try:
+                proc.wait(timeout=0.05)          # waits on the graph itself: one that ends fails at once
+            except subprocess.TimeoutExpired:
+                assert time.monotonic() < deadline, "the bridge wrote no port file within 60 s"
+                continue
+            pytest.fail(f"the graph ended before the bridge listened:\n{proc.communicate()[0]}")
         port = int(port_file.read_text())
         out = asyncio.run(session(f"ws://127.0.0.1:{port}", 12.5, time.monotonic() + 20))
     finally:

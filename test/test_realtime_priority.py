@@ -13,6 +13,7 @@ import time
 import pytest
 
 from conftest import ROOT
+from dicycle_common.defaults import package_defaults
 from dicycle_common.realtime import ENV, PriorityError, apply, from_environment
 
 GRAPH = os.path.join(ROOT, "scripts", "graph.py")
@@ -132,9 +133,7 @@ def test_a_split_period_integrates_as_its_pieces():
     """step_segments with one piece is step() to the bit, and a split is the two advances."""
     from dicycle_plant.config import PlantConfig
     from dicycle_plant.loop import PlantLoop
-    import yaml
-    with open(os.path.join(ROOT, "src", "dicycle_plant", "config", "plant.yaml"), encoding="utf-8") as fh:
-        values = yaml.safe_load(fh)["/**"]["ros__parameters"]
+    values = package_defaults("dicycle_plant", "plant.yaml")
     cfg = PlantConfig.from_values({**values, "mode": "realtime", "torque_timing": "arrival"})
     a, b, c = PlantLoop(cfg), PlantLoop(cfg), PlantLoop(cfg)
     a.step(3.0)
@@ -149,9 +148,7 @@ def test_a_split_period_integrates_as_its_pieces():
 def test_arrival_timing_is_realtime_only():
     from dicycle_plant.config import PlantConfig
     from dicycle_plant.params import ParameterError
-    import yaml
-    with open(os.path.join(ROOT, "src", "dicycle_plant", "config", "plant.yaml"), encoding="utf-8") as fh:
-        values = yaml.safe_load(fh)["/**"]["ros__parameters"]
+    values = package_defaults("dicycle_plant", "plant.yaml")
     with pytest.raises(ParameterError, match="torque_timing 'arrival' needs mode 'realtime'"):
         PlantConfig.from_values({**values, "torque_timing": "arrival"})
     with pytest.raises(ParameterError, match="torque_timing must be one of"):

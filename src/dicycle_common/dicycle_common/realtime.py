@@ -55,10 +55,9 @@ def apply(priority: int, setscheduler=os.sched_setscheduler, mlockall=_libc_mloc
     """SCHED_FIFO at `priority` for the calling thread and memory locked, as far as permitted."""
     check_priority(priority)
     try:
-        setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        # threads that exist already (the math libraries' pools, started at import): a thread at
-        # normal priority that holds the GIL when a busy process preempts it would stall the loop
-        for tid in threads():
+        # this thread and those already running (the math libraries' pools, started at import):
+        # a thread at normal priority holding the GIL when a busy process preempts it stalls the loop
+        for tid in threads() or [0]:
             try:
                 setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
             except ProcessLookupError:

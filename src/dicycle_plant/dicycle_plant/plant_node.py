@@ -140,7 +140,7 @@ class PlantNode(Node):
         if not self.lockstep:
             self.loop.wheel_torque = msg.torque
             self._last_wheel_wall = now
-            if self.loop_ready:
+            if self.loop_ready and self.cfg.torque_timing == "arrival":
                 self._arrivals.append((now, msg.torque))
             if not self.loop_ready:
                 self._start_realtime()
