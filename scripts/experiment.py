@@ -131,8 +131,9 @@ def graph_document(subject, condition, repeat, duration=None, base=None):
 
 def run(subject, condition, repeat, out, duration=None, storage="mcap", single_process=False, env=None,
         base=None, engine="graph", in_process=False) -> dict:
-    """Run one experiment through scripts/graph.py; in_process (batch engine only) calls it in
-    this process instead of a new interpreter (the protocol's workers reuse theirs)."""
+    """Run one experiment through scripts/graph.py; in_process (the batch engine, or the graph in
+    one process) calls it in this process instead of a new interpreter: the protocol's warm
+    workers reuse theirs across runs. The multi-process graph always starts its node processes."""
     argv, seed, duration, params, draws, description = graph_argv(subject, condition, repeat, duration, base)
     run_dir = os.path.join(out, f"{subject}_{condition}_r{repeat}")
     bag = os.path.join(run_dir, "bag")
@@ -149,7 +150,7 @@ def run(subject, condition, repeat, out, duration=None, storage="mcap", single_p
     start = time.monotonic()
     os.makedirs(run_dir, exist_ok=True)
     with open(os.path.join(run_dir, "graph.out"), "w", encoding="utf-8") as log:
-        if in_process and engine == "batch":
+        if in_process and (engine == "batch" or single_process):
             import graph
             with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
                 code = graph.main(cmd[2:])

@@ -500,6 +500,18 @@ def run_single_process(nodes, params_file, run_dir, stop: Stop, priority: int | 
         rclpy.try_shutdown()
 
 
+def preload(names=("plant", "frame_imu", "estimator", "controller", "recorder", "rider_profile")) -> None:
+    """Import these nodes' modules and load the plant's compiled code (numba's on-disk cache) in
+    this process, without starting rclpy: a process that then runs many single-process graphs
+    (a warm protocol worker) pays for them once, not per run."""
+    import importlib
+
+    for name in dict.fromkeys(names):
+        importlib.import_module(SPECS[name].node_class.split(":")[0])
+    from dicycle_plant import equations
+    equations.warm()
+
+
 def run_batch(doc: dict) -> Outcome:
     """The run in this process by the batch engine (lockstep only)."""
     from dicycle_batch.engine import run
@@ -687,8 +699,15 @@ def main(argv=None) -> int:
     def on_signal(signum, _frame):
         stop.signal = signum
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop)
+    finally:                             # an in-process caller (a warm protocol worker) gets its own back
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
     duration = plant.get("duration", node_defaults(SPECS["plant"])["duration"]) if plant else 0.0
     print(f"[graph] run folder {run_dir}: {', '.join(n.name for n in nodes)}; "
           f"{plant.get('mode', 'lockstep')}, {duration:g} s, " if plant else
@@ -722,6 +741,8 @@ def main(argv=None) -> int:
                 sys.stdout.flush()
                 os.dup2(saved[0], 1)
                 os.dup2(saved[1], 2)
+                os.close(saved[0])
+                os.close(saved[1])
         logs = [log_path]
     else:
         outcome = run_processes(nodes, params_file, run_dir, stop, env, args.realtime_priority)

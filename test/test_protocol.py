@@ -1,8 +1,10 @@
 """The protocol scripts: one experiment -> bag + index entry; a small protocol on both cores."""
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -46,3 +48,107 @@ def test_a_small_protocol_runs_two_at_a_time_with_bags_and_an_index(tmp_path):
         assert meta["custom_data"]["parameters"]["plant"]["terrain"] == ("bump" if "bump" in e["condition"] else "flat")
         assert meta["topics"]["/state"]["count"] >= 151
     assert (tmp_path / "index.csv").read_text().count("\n") == 3
+
+
+def protocol(tmp_path, *args, **kw):
+    return [sys.executable, os.path.join(ROOT, "scripts", "protocol.py"), "--out", str(tmp_path), *args]
+
+
+def digests(out) -> dict:
+    """Per run: its state.csv bytes and the loop digest of its bag (every loop message's fields)."""
+    from loop_digest import bag_digest
+    runs = sorted(p.parent for p in out.glob("*_r*/state.csv"))
+    return {run.name: ((run / "state.csv").read_bytes(), bag_digest(run / "bag")) for run in runs}
+
+
+def test_a_warm_worker_gives_the_runs_of_new_processes_bit_for_bit(tmp_path):
+    """Two different scenarios in sequence on one reused worker (the warm default) against each
+    run in a new process (--fresh): the same state.csv bytes and the same loop messages."""
+    common = ["--subjects", "A", "--conditions", "forward_bump,rapid_stop", "--repeats", "1", "--duration", "2",
+              "--jobs", "1"]
+    for name, extra, how in (("warm", [], "warm processes reused across runs"),
+                             ("fresh", ["--fresh"], "each run in a new process")):
+        out = subprocess.run(protocol(tmp_path / name, *common, *extra), capture_output=True, text=True,
+                             timeout=300)
+        assert out.returncode == 0 and how in out.stdout, out.stdout + out.stderr
+    warm = [json.loads(line) for line in (tmp_path / "warm" / "index.jsonl").read_text().splitlines()]
+    assert [e["condition"] for e in warm] == ["forward_bump", "rapid_stop"]
+    assert warm[0]["worker_pid"] == warm[1]["worker_pid"]        # the second run reused the first's process
+    a, b = digests(tmp_path / "warm"), digests(tmp_path / "fresh")
+    assert sorted(a) == ["A_forward_bump_r1", "A_rapid_stop_r1"] and a == b
+    assert all(d[1]["/state"]["count"] == 201 for d in a.values())
+
+
+def test_a_warm_worker_that_dies_costs_no_run(tmp_path):
+    """SIGKILL the reused worker in the middle of the protocol: the run it had started goes again
+    in a new process (the partial one kept beside), the rest go to a new worker, every run ends
+    with its verdict in the index."""
+    proc = subprocess.Popen(protocol(tmp_path, "--subjects", "G", "--conditions", "forward_flat,forward_bump,rapid_stop",
+                                     "--repeats", "1", "--duration", "3", "--jobs", "1"),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    victim = tmp_path / "G_forward_bump_r1" / "params.yaml"
+    deadline = time.monotonic() + 120
+    while not victim.exists():                 # the worker has started the second run
+        assert proc.poll() is None and time.monotonic() < deadline, "the second run never started"
+        try:
+            proc.wait(timeout=0.05)
+        except subprocess.TimeoutExpired:
+            pass
+    workers = [pid for pid in child_pids(proc.pid) if "spawn_main" in cmdline(pid)]
+    assert len(workers) == 1, workers
+    os.kill(workers[0], signal.SIGKILL)
+    out, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 0, out
+    assert "died: running it again in a new process" in out
+    entries = {e["condition"]: e for e in map(json.loads, (tmp_path / "index.jsonl").read_text().splitlines())}
+    assert sorted(entries) == ["forward_bump", "forward_flat", "rapid_stop"]
+    assert all(e["outcome"]["completed"] and e["outcome"]["samples"] == 301 for e in entries.values())
+    assert entries["forward_bump"]["warm_worker_died"] == "G_forward_bump_r1.worker-died"
+    assert (tmp_path / "G_forward_bump_r1.worker-died" / "params.yaml").exists()
+    assert entries["forward_flat"]["worker_pid"] == workers[0]
+    assert entries["rapid_stop"]["worker_pid"] != workers[0]      # a new warm worker took the rest
+
+
+def child_pids(pid: int) -> list:
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as fh:
+                    if int(fh.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        out.append(int(entry))
+            except OSError:
+                pass
+    return out
+
+
+def cmdline(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            return fh.read().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
+def test_ctrl_c_stops_a_warm_protocol_at_once_with_every_started_run_in_the_index(tmp_path):
+    proc = subprocess.Popen(protocol(tmp_path, "--subjects", "AB", "--repeats", "1", "--duration", "4", "--jobs", "2"),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    index = tmp_path / "index.jsonl"
+    deadline = time.monotonic() + 120
+    while not (index.exists() and index.read_text().count("\n") >= 2):      # two runs done, two running
+        assert proc.poll() is None and time.monotonic() < deadline, "no run finished"
+        try:
+            proc.wait(timeout=0.05)
+        except subprocess.TimeoutExpired:
+            pass
+    workers = [pid for pid in child_pids(proc.pid) if "spawn_main" in cmdline(pid)]
+    assert len(workers) == 2, workers
+    os.killpg(proc.pid, signal.SIGINT)          # as Ctrl-C in a terminal: the whole process group
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130, out
+    entries = [json.loads(line) for line in index.read_text().splitlines()]
+    started = sorted(p.name for p in tmp_path.glob("*_r1"))
+    assert sorted(f"{e['subject']}_{e['condition']}_r1" for e in entries) == started and len(started) < 10
+    assert {e["outcome"]["verdict"] for e in entries} <= {"balanced", "stopped by signal"}
+    assert f"interrupted: {len(entries)} of 10 runs" in out
+    assert not [pid for pid in workers if os.path.exists(f"/proc/{pid}") and "spawn_main" in cmdline(pid)]
