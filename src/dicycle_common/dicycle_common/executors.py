@@ -6,7 +6,8 @@ and subscription. In the single-process graph that was 10 of 20 s under cProfile
 the nodes' own work. ``LeanExecutor`` keeps that executor's API and semantics for what the
 dicycle nodes use (subscriptions, timers, services, guard conditions, QoS event handlers,
 plain callbacks on one thread) and does the same rcl wait with a reused wait set, taking and
-calling every ready entity directly. Anything it does not handle itself (a coroutine callback,
+calling every ready entity directly, and waiting on the QoS events (warnings such as an
+incompatible QoS) every EVENT_POLL_PERIOD instead of on every wait. Anything it does not handle itself (a coroutine callback,
 a task or future, a service client, another kind of waitable) goes to the stock
 implementation, so it is never less capable than SingleThreadedExecutor. Measured with
 scripts/bench_graph.sh: a ring of 4 echo processes 754 -> 1161 round trips/s, the closed loop
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import inspect
 import os
+import time
 from typing import NamedTuple
 
 from rclpy.event_handler import EventHandler
@@ -40,7 +42,15 @@ class _Plan(NamedTuple):
     services: list      # (pointer, Service)
     events: list        # EventHandler
     handles: list       # every handle, held in use while waiting (as rclpy does)
+    data_handles: list  # the same without the events'
     size: tuple         # the wait set's capacities
+
+
+# QoS events (incompatible QoS or type, and any a node asks for) are waited on at most this often
+# [s], not on every wait: adding each publisher's and subscription's two event handlers to every
+# wait cost 15 % of a single-process run (3.05 -> 2.6 s, 12 s simulated). Between polls the wait
+# is capped so that an event is seen within this period.
+EVENT_POLL_PERIOD = 0.1
 
 
 class LeanExecutor(SingleThreadedExecutor):
@@ -57,6 +67,7 @@ class LeanExecutor(SingleThreadedExecutor):
         self._plan_size = None
         self._wait_set = None
         self._coroutine = {}
+        self._events_due = 0.0           # [monotonic s]
 
     def wake(self) -> None:
         self._plan = None
@@ -91,16 +102,24 @@ class LeanExecutor(SingleThreadedExecutor):
                 self._call(gc.callback)
             return None
         wait_set = self._wait_set
+        now = time.monotonic()
+        poll_events = now >= self._events_due and plan.events
+        if poll_events:
+            self._events_due = now + EVENT_POLL_PERIOD
+        elif plan.events:
+            until_due = self._events_due - now
+            timeout_sec = until_due if timeout_sec is None or timeout_sec < 0 else min(timeout_sec, until_due)
+        handles = plan.handles if poll_events else plan.data_handles
         entered = []
         try:
-            for handle in plan.handles:
+            for handle in handles:
                 handle.__enter__()
                 entered.append(handle)
         except InvalidHandle:                       # destroyed meanwhile: rebuild next time
             self._plan = None
             return None
         finally:
-            if len(entered) != len(plan.handles):
+            if len(entered) != len(handles):
                 for handle in entered:
                     handle.__exit__(None, None, None)
         try:
@@ -115,8 +134,9 @@ class LeanExecutor(SingleThreadedExecutor):
                 wait_set.add_guard_condition(gc.handle)
             wait_set.add_guard_condition(self._guard.handle)
             wait_set.add_guard_condition(self._sigint_gc.handle)
-            for event in plan.events:
-                event.add_to_wait_set(wait_set)
+            if poll_events:
+                for event in plan.events:
+                    event.add_to_wait_set(wait_set)
             wait_set.wait(-1 if timeout_sec is None or timeout_sec < 0 else int(timeout_sec * 1e9))
         finally:
             for handle in entered:
@@ -125,11 +145,11 @@ class LeanExecutor(SingleThreadedExecutor):
             return None
         if not self._context.ok():
             raise ExternalShutdownException()
-        self._dispatch(plan, wait_set)
+        self._dispatch(plan, wait_set, poll_events)
         return None
 
-    def _dispatch(self, plan, wait_set):
-        ready_events = [e for e in plan.events if e.is_ready(wait_set)]
+    def _dispatch(self, plan, wait_set, poll_events=True):
+        ready_events = [e for e in plan.events if e.is_ready(wait_set)] if poll_events else ()
         ready = wait_set.get_ready_entities("timer")
         if ready:
             for pointer, tmr in plan.timers:
@@ -170,12 +190,13 @@ class LeanExecutor(SingleThreadedExecutor):
                 services.extend((v.handle.pointer, v) for v in node.services)
         except InvalidHandle:
             return None
-        handles = [e.handle for _, e in subs + timers + guards + services] + events
+        data_handles = [e.handle for _, e in subs + timers + guards + services]
+        handles = data_handles + events
         size = (len(subs), len(guards) + 2, len(timers), 0, len(services), len(events))
         if self._wait_set is None or size != self._plan_size:
             self._wait_set = _rclpy.WaitSet(*size, self._context.handle)
             self._plan_size = size
-        self._plan = _Plan(subs, timers, guards, services, events, handles, size)
+        self._plan = _Plan(subs, timers, guards, services, events, handles, data_handles, size)
         return self._plan
 
     def _call(self, callback, *args):
