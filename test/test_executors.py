@@ -7,7 +7,7 @@ import pytest
 from ros_helpers import spin_until
 
 import rclpy
-from dicycle_common.executors import EVENT_POLL_PERIOD, LeanExecutor, make_executor
+from dicycle_common.executors import SLOW_POLL_PERIOD, LeanExecutor, make_executor
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -182,9 +182,9 @@ def test_the_incompatible_qos_event_reaches_its_callback(context):
     assert events[0].total_count >= 1
 
 
-def test_between_event_polls_a_blocking_spin_returns_to_poll_them(context):
-    """QoS events are waited on every EVENT_POLL_PERIOD, not on every wait: a spin_once that
-    would block forever while an event poll is due returns instead, so no event waits longer."""
+def test_between_polls_of_services_and_events_a_spin_returns_to_poll_them(context):
+    """Services and QoS events are waited on every SLOW_POLL_PERIOD, not on every wait: a
+    spin_once that would wait longer returns when the poll is due, so none waits longer."""
     node = Node("poll", context=context)
     node.create_subscription(Int32, "poll", lambda m: None, RELIABLE)     # has QoS event handlers
     executor = LeanExecutor(context=context)
@@ -192,7 +192,7 @@ def test_between_event_polls_a_blocking_spin_returns_to_poll_them(context):
     executor.spin_once(timeout_sec=0.0)          # polls the events, the next poll is due in a period
     started = time.monotonic()
     executor.spin_once(timeout_sec=5.0)          # nothing to do: it returns when the poll is due
-    assert time.monotonic() - started < EVENT_POLL_PERIOD + 1.0
+    assert time.monotonic() - started < SLOW_POLL_PERIOD + 1.0
 
 
 def test_spin_returns_when_the_context_shuts_down(context):

@@ -6,8 +6,8 @@ and subscription. In the single-process graph that was 10 of 20 s under cProfile
 the nodes' own work. ``LeanExecutor`` keeps that executor's API and semantics for what the
 dicycle nodes use (subscriptions, timers, services, guard conditions, QoS event handlers,
 plain callbacks on one thread) and does the same rcl wait with a reused wait set, taking and
-calling every ready entity directly, and waiting on the QoS events (warnings such as an
-incompatible QoS) every EVENT_POLL_PERIOD instead of on every wait. Anything it does not handle itself (a coroutine callback,
+calling every ready entity directly, and waiting on services and QoS events (parameter
+requests, warnings such as an incompatible QoS) every SLOW_POLL_PERIOD instead of on every wait. Anything it does not handle itself (a coroutine callback,
 a task or future, a service client, another kind of waitable) goes to the stock
 implementation, so it is never less capable than SingleThreadedExecutor. Measured with
 scripts/bench_graph.sh: a ring of 4 echo processes 754 -> 1161 round trips/s, the closed loop
@@ -42,15 +42,17 @@ class _Plan(NamedTuple):
     services: list      # (pointer, Service)
     events: list        # EventHandler
     handles: list       # every handle, held in use while waiting (as rclpy does)
-    data_handles: list  # the same without the events'
+    fast_handles: list  # the same without the services and events (waited on every time)
     size: tuple         # the wait set's capacities
 
 
-# QoS events (incompatible QoS or type, and any a node asks for) are waited on at most this often
-# [s], not on every wait: adding each publisher's and subscription's two event handlers to every
-# wait cost 15 % of a single-process run (3.05 -> 2.6 s, 12 s simulated). Between polls the wait
-# is capped so that an event is seen within this period.
-EVENT_POLL_PERIOD = 0.1
+# Services (the parameter services, a power switch: requests at human pace) and QoS events
+# (incompatible QoS or type, and any a node asks for) are waited on at most this often [s], not
+# on every wait. Adding every publisher's and subscription's two event handlers to every wait
+# cost 15 % of a single-process run (3.05 -> 2.6 s, 12 s simulated), and each node's six
+# parameter services as much again. Between polls the wait is capped, so that a request or an
+# event waits at most this long.
+SLOW_POLL_PERIOD = 0.1
 
 
 class LeanExecutor(SingleThreadedExecutor):
@@ -67,7 +69,7 @@ class LeanExecutor(SingleThreadedExecutor):
         self._plan_size = None
         self._wait_set = None
         self._coroutine = {}
-        self._events_due = 0.0           # [monotonic s]
+        self._slow_due = 0.0             # when services and events are waited on next [monotonic s]
 
     def wake(self) -> None:
         self._plan = None
@@ -103,13 +105,14 @@ class LeanExecutor(SingleThreadedExecutor):
             return None
         wait_set = self._wait_set
         now = time.monotonic()
-        poll_events = now >= self._events_due and plan.events
-        if poll_events:
-            self._events_due = now + EVENT_POLL_PERIOD
-        elif plan.events:
-            until_due = self._events_due - now
+        slow = plan.events or plan.services
+        poll_slow = slow and now >= self._slow_due
+        if poll_slow:
+            self._slow_due = now + SLOW_POLL_PERIOD
+        elif slow:
+            until_due = self._slow_due - now
             timeout_sec = until_due if timeout_sec is None or timeout_sec < 0 else min(timeout_sec, until_due)
-        handles = plan.handles if poll_events else plan.data_handles
+        handles = plan.handles if poll_slow else plan.fast_handles
         entered = []
         try:
             for handle in handles:
@@ -126,15 +129,16 @@ class LeanExecutor(SingleThreadedExecutor):
             wait_set.clear_entities()
             for _, sub in plan.subs:
                 wait_set.add_subscription(sub.handle)
-            for _, srv in plan.services:
-                wait_set.add_service(srv.handle)
+            if poll_slow:
+                for _, srv in plan.services:
+                    wait_set.add_service(srv.handle)
             for _, tmr in plan.timers:
                 wait_set.add_timer(tmr.handle)
             for _, gc in plan.guards:
                 wait_set.add_guard_condition(gc.handle)
             wait_set.add_guard_condition(self._guard.handle)
             wait_set.add_guard_condition(self._sigint_gc.handle)
-            if poll_events:
+            if poll_slow:
                 for event in plan.events:
                     event.add_to_wait_set(wait_set)
             wait_set.wait(-1 if timeout_sec is None or timeout_sec < 0 else int(timeout_sec * 1e9))
@@ -145,11 +149,11 @@ class LeanExecutor(SingleThreadedExecutor):
             return None
         if not self._context.ok():
             raise ExternalShutdownException()
-        self._dispatch(plan, wait_set, poll_events)
+        self._dispatch(plan, wait_set, poll_slow)
         return None
 
-    def _dispatch(self, plan, wait_set, poll_events=True):
-        ready_events = [e for e in plan.events if e.is_ready(wait_set)] if poll_events else ()
+    def _dispatch(self, plan, wait_set, poll_slow=True):
+        ready_events = [e for e in plan.events if e.is_ready(wait_set)] if poll_slow else ()
         ready = wait_set.get_ready_entities("timer")
         if ready:
             for pointer, tmr in plan.timers:
@@ -165,7 +169,7 @@ class LeanExecutor(SingleThreadedExecutor):
             for pointer, gc in plan.guards:
                 if pointer in ready:
                     self._call(gc.callback)
-        ready = wait_set.get_ready_entities("service")
+        ready = wait_set.get_ready_entities("service") if poll_slow else None
         if ready:
             for pointer, srv in plan.services:
                 if pointer in ready:
@@ -190,13 +194,13 @@ class LeanExecutor(SingleThreadedExecutor):
                 services.extend((v.handle.pointer, v) for v in node.services)
         except InvalidHandle:
             return None
-        data_handles = [e.handle for _, e in subs + timers + guards + services]
-        handles = data_handles + events
+        fast_handles = [e.handle for _, e in subs + timers + guards]
+        handles = fast_handles + [v.handle for _, v in services] + events
         size = (len(subs), len(guards) + 2, len(timers), 0, len(services), len(events))
         if self._wait_set is None or size != self._plan_size:
             self._wait_set = _rclpy.WaitSet(*size, self._context.handle)
             self._plan_size = size
-        self._plan = _Plan(subs, timers, guards, services, events, handles, data_handles, size)
+        self._plan = _Plan(subs, timers, guards, services, events, handles, fast_handles, size)
         return self._plan
 
     def _call(self, callback, *args):
