@@ -10,6 +10,10 @@ Both with the graph's LeanExecutor and with rclpy's SingleThreadedExecutor, each
 on the same executor.
 (c) the closed loop in realtime: the plant's state-publish -> torque-arrival latency for the
     same stamp (the IMU samples the state the moment it arrives), median and p99.
+(d) start-up and shutdown of the default graph, with their breakdown.
+(e) the 105-run protocol through the graph with warm workers reused across runs and with a new
+    process per run (--fresh), in the same run, and whether both gave the same runs
+    (--protocol-subjects shrinks it, '' skips it).
 
 Prints both loop rates, their ratio and the real-time factor. Not a test: numbers depend on load.
 """
@@ -21,6 +25,7 @@ import argparse
 import json
 import math
 import os
+import pathlib
 import re
 import statistics
 import subprocess
@@ -191,6 +196,36 @@ def print_start_up(timelines: list) -> None:
           f"graph.py launch to exit {med['launcher_wall']:.3f}")
 
 
+def protocol_walls(out_base: str, subjects: str) -> dict:
+    """Wall time [s] of the graph protocol (scripts/protocol.py, 2 jobs) with warm workers reused
+    across runs and with a new process per run (--fresh), and each run's state.csv digest (the
+    plant's trajectory and every applied wheel torque, exact floats; test_protocol.py compares
+    every loop message of two runs)."""
+    import hashlib
+    out = {}
+    for name, extra in (("warm", []), ("fresh", ["--fresh"])):
+        run_dir = f"{out_base}-{name}"
+        t0 = time.monotonic()
+        done = subprocess.run([sys.executable, os.path.join(HERE, "protocol.py"), "--out", run_dir, "--subjects",
+                               subjects, *extra], capture_output=True, text=True, timeout=3600)
+        out[name] = time.monotonic() - t0
+        if done.returncode not in (0, 1):
+            raise RuntimeError(f"protocol {name} failed ({done.returncode}): {done.stdout[-2000:]}{done.stderr[-2000:]}")
+        out[f"{name}_digest"] = {csv.parent.name: hashlib.sha256(csv.read_bytes()).hexdigest()
+                                 for csv in sorted(pathlib.Path(run_dir).glob("*_r*/state.csv"))}
+        print(f"  protocol ({name}): {out[name]:.1f} s", flush=True)
+    return out
+
+
+def print_protocol(walls: dict, subjects: str) -> None:
+    runs = len(subjects) * 15
+    same = walls["warm_digest"] == walls["fresh_digest"] and len(walls["warm_digest"]) == runs
+    print(f"graph protocol, {runs} runs with bags (scripts/protocol.py, 2 at a time): warm workers reused across "
+          f"runs {walls['warm']:.1f} s, a new process per run (--fresh) {walls['fresh']:.1f} s = "
+          f"{walls['fresh'] / walls['warm']:.2f}x; the runs {'identical' if same else 'DIFFER'} (state.csv digests)"
+          + (" (goal <= 150 s for 105)" if runs == 105 else ""))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--echo", type=int, help=argparse.SUPPRESS)
@@ -199,12 +234,19 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3, help="ring / closed-loop pairs per executor")
     parser.add_argument("--start-up-runs", type=int, default=5, help="0.1 s graphs timed for the start-up breakdown")
     parser.add_argument("--only-start-up", action="store_true", help="just the start-up and shutdown breakdown")
+    parser.add_argument("--protocol-subjects", default="ABCDEFG",
+                        help="subjects of the protocol timed warm and fresh (15 runs each); '' skips it")
+    parser.add_argument("--only-protocol", action="store_true", help="just the protocol's wall times")
     args = parser.parse_args()
     if args.echo is not None:
         return echo(args.echo, args.seconds)
 
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
+        if args.only_protocol:
+            print_protocol(protocol_walls(os.path.join(tmp, "protocol"), args.protocol_subjects),
+                           args.protocol_subjects)
+            return 0
         timelines = start_up(os.path.join(tmp, "start-up"), args.start_up_runs)
         if args.only_start_up:
             print_start_up(timelines)
@@ -221,6 +263,8 @@ def main() -> int:
         # the plant's deadline account (docs/verdicts.md): time runs once the loop answered t = 0
         with open(os.path.join(tmp, "realtime", "plant.json"), encoding="utf-8") as fh:
             deadlines = json.load(fh)["deadlines"]
+        walls = (protocol_walls(os.path.join(tmp, "protocol"), args.protocol_subjects)
+                 if args.protocol_subjects else None)
     print(f"medians of {args.repeat} alternating ring / closed-loop runs per executor (ratio: min-max of the "
           "runs' own ratios)")
     print(f"{'executor':<30} {'bare ring of 4':>15} {'closed loop':>12} {'ratio':>6} {'(min-max)':>12} "
@@ -248,6 +292,8 @@ def main() -> int:
     print(f"realtime (LeanExecutor): {deadlines['on_time']} of {deadlines['periods']} periods on their own torque, "
           f"{deadlines['late']} late, {deadlines['missed']} missed; state -> torque latency of the on-time ones: "
           f"median {lat['median_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms, max {lat['max_ms']:.3f} ms (goal p99 <= 2 ms)")
+    if walls:
+        print_protocol(walls, args.protocol_subjects)
     return 0
 
 
