@@ -45,7 +45,7 @@ class BagOut:
             state=partial(plant_messages.state_message, types=types),
             rider=light["RiderTorque"], clock=light["Clock"], header=light["Header"])
         self.serialize = serialize
-        self.csv = StateCsvWriter(g.plant_cfg.record_csv) if g.plant_cfg.record_csv else None
+        self.csv = StateCsvWriter(g.plant_cfg.record_csv, flush_rows=False) if g.plant_cfg.record_csv else None
         self.bag, self.topics = bag_writer, set()
         if self.bag is None and g.recorder is not None:
             rec = g.recorder

@@ -43,9 +43,12 @@ SUMMARY_KEYS = {
 
 class StateCsvWriter:
     """Writes one row per PlantState stamp (a re-sent state is written once); flushed per row
-    so a killed run keeps what it wrote."""
+    so a killed run keeps what it wrote. flush_rows=False leaves the flushing to the file's
+    buffer and close(): for a writer whose run has no partial result to keep (the batch
+    engine's, in-process: 1201 flushes cost it 0.1 s of a 0.6 s run)."""
 
-    def __init__(self, path: str):
+    def __init__(self, path: str, flush_rows: bool = True):
+        self._flush_rows = flush_rows
         self._file = open(path, "w", newline="", encoding="utf-8")
         self._csv = csv.writer(self._file)
         self._csv.writerow(CSV_FIELDS)
@@ -59,7 +62,8 @@ class StateCsvWriter:
         self._last_stamp = stamp
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         self._csv.writerow([f"{t:.6f}"] + [repr(getattr(msg, f)) for f in CSV_FIELDS[1:]])
-        self._file.flush()
+        if self._flush_rows:
+            self._file.flush()
 
     def close(self) -> None:
         if self._file is not None:

@@ -134,7 +134,7 @@ class SimulatedImu:
     def sample(self, specific_force, pitch_rate: float):
         """(accel xyz [m/s^2], pitch rate [rad/s]) measured at this sample instant."""
         f = np.asarray(specific_force, dtype=float)
-        if f.shape != (3,) or not np.all(np.isfinite(f)) or not math.isfinite(pitch_rate):
+        if f.shape != (3,) or not np.isfinite(f).all() or not math.isfinite(pitch_rate):
             raise SensorError(f"true specific force (3, m/s^2) and pitch rate (rad/s) must be "
                               f"finite, got {specific_force!r}, {pitch_rate!r}")
         if self.samples:

@@ -117,9 +117,9 @@ class TiltTracker:
             w = np.asarray(gyro, dtype=float).reshape(3)
         except (TypeError, ValueError):
             return self._drop("accel and gyro must be 3-vectors")
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(w))):
+        if not (np.isfinite(a).all() and np.isfinite(w).all()):
             return self._drop("non-finite accelerometer or gyro value")
-        if not np.any(a):
+        if not a.any():
             return self._drop("all-zero accelerometer")
         if speed is not None and not math.isfinite(speed):
             speed = None

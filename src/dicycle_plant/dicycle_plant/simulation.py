@@ -90,7 +90,7 @@ class Simulator:
     def advance(self, n_steps: int, inputs) -> None:
         """Integrate `n_steps` physics steps with inputs [tau_w, tau_h, tau_p] [N·m] held."""
         u = np.asarray(inputs, dtype=float)
-        if u.shape != (3,) or not np.all(np.isfinite(u)):
+        if u.shape != (3,) or not np.isfinite(u).all():
             raise ValueError(f"inputs must be 3 finite torques [N·m], got {inputs!r}")
         self.inputs = u
         self._outputs = None
@@ -102,7 +102,7 @@ class Simulator:
             for _ in range(n_steps):
                 x = rk4_step(f, self.steps * dt, x, u, p, dt)
                 self.steps += 1
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             raise SimulationError(f"state diverged at t = {self.time:.6f} s: {x}")
         self.x = x
 
