@@ -99,7 +99,12 @@ def ring_rate(seconds: float, executor: str):
     out, _ = procs[0].communicate(timeout=seconds + 90)
     for p in procs[1:]:
         p.send_signal(2)
-        p.wait(timeout=10)
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:     # the measurement is in; a stuck echo must not end the bench
+            p.kill()
+            p.wait(timeout=10)
+            print(f"  (ring echo {p.args[3]} did not end within 10 s of SIGINT: killed)", flush=True)
     match = re.search(r"RING ([\d.]+) CPU_MS ([\d.]+)", out)
     if not match:
         raise RuntimeError(f"ring gave no rate: {out}")
