@@ -87,14 +87,8 @@ def test_a_warm_worker_that_dies_costs_no_run(tmp_path):
                                      "--repeats", "1", "--duration", "3", "--jobs", "1"),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     victim = tmp_path / "G_forward_bump_r1" / "params.yaml"
-    deadline = time.monotonic() + 120
-    while not victim.exists():                 # the worker has started the second run
-        assert proc.poll() is None and time.monotonic() < deadline, "the second run never started"
-        try:
-            proc.wait(timeout=0.05)
-        except subprocess.TimeoutExpired:
-            pass
-    workers = [pid for pid in child_pids(proc.pid) if "spawn_main" in cmdline(pid)]
+    wait_while_running(proc, victim.exists, "the second run never started")   # the worker is in the second run
+    workers = warm_workers(proc)
     assert len(workers) == 1, workers
     os.kill(workers[0], signal.SIGKILL)
     out, _ = proc.communicate(timeout=300)
@@ -107,6 +101,22 @@ def test_a_warm_worker_that_dies_costs_no_run(tmp_path):
     assert (tmp_path / "G_forward_bump_r1.worker-died" / "params.yaml").exists()
     assert entries["forward_flat"]["worker_pid"] == workers[0]
     assert entries["rapid_stop"]["worker_pid"] != workers[0]      # a new warm worker took the rest
+
+
+def wait_while_running(proc, condition, failure: str, timeout: float = 120.0) -> None:
+    """Wait until condition() holds, polling while waiting on the protocol's exit (bounded)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert proc.poll() is None and time.monotonic() < deadline, failure
+        try:
+            proc.wait(timeout=0.05)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+def warm_workers(proc) -> list:
+    """The pids of the protocol's worker processes (multiprocessing spawn children)."""
+    return [pid for pid in child_pids(proc.pid) if "spawn_main" in cmdline(pid)]
 
 
 def child_pids(pid: int) -> list:
@@ -134,14 +144,9 @@ def test_ctrl_c_stops_a_warm_protocol_at_once_with_every_started_run_in_the_inde
     proc = subprocess.Popen(protocol(tmp_path, "--subjects", "AB", "--repeats", "1", "--duration", "4", "--jobs", "2"),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     index = tmp_path / "index.jsonl"
-    deadline = time.monotonic() + 120
-    while not (index.exists() and index.read_text().count("\n") >= 2):      # two runs done, two running
-        assert proc.poll() is None and time.monotonic() < deadline, "no run finished"
-        try:
-            proc.wait(timeout=0.05)
-        except subprocess.TimeoutExpired:
-            pass
-    workers = [pid for pid in child_pids(proc.pid) if "spawn_main" in cmdline(pid)]
+    wait_while_running(proc, lambda: index.exists() and index.read_text().count("\n") >= 2,   # two done, two running
+                       "no run finished")
+    workers = warm_workers(proc)
     assert len(workers) == 2, workers
     os.killpg(proc.pid, signal.SIGINT)          # as Ctrl-C in a terminal: the whole process group
     out, _ = proc.communicate(timeout=60)
@@ -151,4 +156,4 @@ def test_ctrl_c_stops_a_warm_protocol_at_once_with_every_started_run_in_the_inde
     assert sorted(f"{e['subject']}_{e['condition']}_r1" for e in entries) == started and len(started) < 10
     assert {e["outcome"]["verdict"] for e in entries} <= {"balanced", "stopped by signal"}
     assert f"interrupted: {len(entries)} of 10 runs" in out
-    assert not [pid for pid in workers if os.path.exists(f"/proc/{pid}") and "spawn_main" in cmdline(pid)]
+    assert not [pid for pid in workers if "spawn_main" in cmdline(pid)]

@@ -38,15 +38,18 @@ class GraphNode:
         self.discover(spin_time)
 
     def discover(self, spin_time: float) -> None:
-        """Spin at least DISCOVERY_MIN, then until the graph has not grown for DISCOVERY_QUIET, holds
-        a node besides this one, and every endpoint seen belongs to a node seen; at most spin_time.
-        Measured here: the other participants answer 0.2-0.7 s after start, then all within 0.3 s."""
+        """Spin at least DISCOVERY_MIN, then until the graph (nodes, topics and services) has not
+        grown for DISCOVERY_QUIET, holds a node besides this one, and every endpoint seen belongs
+        to a node seen; at most spin_time. Measured here: the other participants answer 0.2-0.7 s
+        after start, then all within 0.3 s. Services count too: under load (the full suite) a
+        service list once missed the plant's parameter services that came after its topics."""
         start = last_change = time.monotonic()
         seen = None
         while time.monotonic() - start < spin_time:
             rclpy.spin_once(self.node, timeout_sec=0.02)
             now = (tuple(sorted(self.node.get_node_names_and_namespaces())),
-                   tuple(sorted((n, tuple(t)) for n, t in self.node.get_topic_names_and_types())))
+                   tuple(sorted((n, tuple(t)) for n, t in self.node.get_topic_names_and_types())),
+                   tuple(sorted((n, tuple(t)) for n, t in self.node.get_service_names_and_types())))
             t = time.monotonic()
             if now != seen:
                 seen, last_change = now, t
