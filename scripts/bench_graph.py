@@ -13,7 +13,9 @@ on the same executor.
 (d) start-up and shutdown of the default graph, with their breakdown.
 (e) the 105-run protocol through the graph with warm workers reused across runs and with a new
     process per run (--fresh), in the same run, and whether both gave the same runs
-    (--protocol-subjects shrinks it, '' skips it).
+    (--protocol-subjects shrinks it, '' skips it);
+(f) scripts/bench_realtime.py: 60 s realtime idle and under two busy loops, with and without
+    --realtime-priority (--realtime-duration 0 skips it).
 
 Prints both loop rates, their ratio and the real-time factor. Not a test: numbers depend on load.
 """
@@ -242,6 +244,8 @@ def main() -> int:
     parser.add_argument("--protocol-subjects", default="ABCDEFG",
                         help="subjects of the protocol timed warm and fresh (15 runs each); '' skips it")
     parser.add_argument("--only-protocol", action="store_true", help="just the protocol's wall times")
+    parser.add_argument("--realtime-duration", type=float, default=60.0,
+                        help="each of scripts/bench_realtime.py's four realtime runs [s]; 0 skips them")
     args = parser.parse_args()
     if args.echo is not None:
         return echo(args.echo, args.seconds)
@@ -299,6 +303,10 @@ def main() -> int:
           f"median {lat['median_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms, max {lat['max_ms']:.3f} ms (goal p99 <= 2 ms)")
     if walls:
         print_protocol(walls, args.protocol_subjects)
+    if args.realtime_duration > 0:     # (f): its own script, which prints its table as it goes
+        sys.stdout.flush()
+        return subprocess.run([sys.executable, os.path.join(HERE, "bench_realtime.py"), "--duration",
+                               str(args.realtime_duration)]).returncode
     return 0
 
 
