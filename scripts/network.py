@@ -1,6 +1,6 @@
 """Where a dicycle graph's DDS traffic may go: the one place that sets it (docs/network.md).
 
-    local (default)  the Fast DDS profile config/dds/local.xml: shared memory and UDP on
+    local (default)  the Fast DDS profile config/dds/local.xml: UDP on
                      127.0.0.1 only, unicast discovery on 127.0.0.1, no socket on any other
                      interface. ROS_AUTOMATIC_DISCOVERY_RANGE is set to SUBNET *because* the
                      profile already confines discovery: with LOCALHOST, rmw_fastrtps adds an
