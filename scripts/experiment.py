@@ -22,6 +22,7 @@ import functools
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -86,14 +87,32 @@ def overrides(subject: str, condition: str, repeat: int, base: dict | None = Non
     return seed, float(scen.get("duration", 12.0)), params, draws, scen.get("description", "")
 
 
+STOPPED_CODES = (-signal.SIGINT, -signal.SIGTERM, 128 + signal.SIGINT, 128 + signal.SIGTERM)
+
+
+def interrupted_at_start(run_dir: str) -> bool:
+    """Whether graph.py's output ends in a KeyboardInterrupt traceback: SIGINT came while the
+    interpreter was still importing, before graph.py's own handler was in place."""
+    try:
+        with open(os.path.join(run_dir, "graph.out"), encoding="utf-8", errors="replace") as fh:
+            lines = [line.strip() for line in fh if line.strip()]
+    except OSError:
+        return False
+    return bool(lines) and lines[-1] == "KeyboardInterrupt"
+
+
 def outcome(run_dir: str, code: int) -> dict:
     """The run's verdict (summary.json, docs/verdicts.md) and the figures of its state.csv;
     `completed` is true only for a run that ended balanced."""
     try:
         with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
             summary = json.load(fh)
-    except (OSError, ValueError):
-        summary = {"verdict": "node died" if code else "unknown", "verdict_line": f"no summary (exit code {code})"}
+    except (OSError, ValueError):       # graph.py ended before it wrote one
+        if code in STOPPED_CODES or interrupted_at_start(run_dir):   # Ctrl-C before graph.py's own handler
+            summary = {"verdict": "stopped by signal",
+                       "verdict_line": f"stopped by a signal before the run wrote a summary (exit code {code})"}
+        else:
+            summary = {"verdict": "node died" if code else "unknown", "verdict_line": f"no summary (exit code {code})"}
     out = {"completed": code == 0 and summary.get("verdict") == "balanced", "exit_code": code,
            "verdict": summary.get("verdict"), "verdict_line": summary.get("verdict_line"),
            "fell": summary.get("verdict") == "fell"}

@@ -143,15 +143,20 @@ def main(argv=None) -> int:
             else:
                 with ThreadPoolExecutor(max_workers=args.jobs) as pool:
                     futures = {pool.submit(fresh, job): job for job in runs}
+
+                    def collect(fut) -> None:
+                        try:
+                            entry = fut.result()
+                        except Exception as err:         # a run that could not even start is an entry too
+                            entry = error_entry(futures[fut], err)
+                        record(futures.pop(fut), entry, index)
                     try:
-                        for fut in as_completed(futures):
-                            try:
-                                entry = fut.result()
-                            except Exception as err:     # a run that could not even start is an entry too
-                                entry = error_entry(futures[fut], err)
-                            record(futures[fut], entry, index)
-                    except KeyboardInterrupt:
+                        for fut in as_completed(list(futures)):
+                            collect(fut)
+                    except KeyboardInterrupt:            # the runs in progress got it too and end now
                         pool.shutdown(wait=True, cancel_futures=True)
+                        for fut in [f for f in futures if not f.cancelled()]:
+                            collect(fut)
                         raise
     except KeyboardInterrupt:
         print(f"[protocol] interrupted: {len(entries)} of {len(runs)} runs in {index_path}", flush=True)

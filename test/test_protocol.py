@@ -140,14 +140,20 @@ def cmdline(pid: int) -> str:
         return ""
 
 
-def test_ctrl_c_stops_a_warm_protocol_at_once_with_every_started_run_in_the_index(tmp_path):
-    proc = subprocess.Popen(protocol(tmp_path, "--subjects", "AB", "--repeats", "1", "--duration", "4", "--jobs", "2"),
+@pytest.mark.parametrize("how", [[], ["--fresh"]], ids=["warm", "fresh"])
+def test_ctrl_c_stops_a_protocol_at_once_with_every_started_run_in_the_index(tmp_path, how):
+    proc = subprocess.Popen(protocol(tmp_path, "--subjects", "AB", "--repeats", "1", "--duration", "4", "--jobs", "2",
+                                     *how),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     index = tmp_path / "index.jsonl"
     wait_while_running(proc, lambda: index.exists() and index.read_text().count("\n") >= 2,   # two done, two running
                        "no run finished")
-    workers = warm_workers(proc)
-    assert len(workers) == 2, workers
+    if how:                                     # a new graph.py per run: one or two run now
+        workers = [pid for pid in child_pids(proc.pid) if "graph.py" in cmdline(pid)]
+        assert 1 <= len(workers) <= 2, workers
+    else:
+        workers = warm_workers(proc)
+        assert len(workers) == 2, workers
     os.killpg(proc.pid, signal.SIGINT)          # as Ctrl-C in a terminal: the whole process group
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 130, out
@@ -156,4 +162,4 @@ def test_ctrl_c_stops_a_warm_protocol_at_once_with_every_started_run_in_the_inde
     assert sorted(f"{e['subject']}_{e['condition']}_r1" for e in entries) == started and len(started) < 10
     assert {e["outcome"]["verdict"] for e in entries} <= {"balanced", "stopped by signal"}
     assert f"interrupted: {len(entries)} of 10 runs" in out
-    assert not [pid for pid in workers if "spawn_main" in cmdline(pid)]
+    assert not [pid for pid in workers if "spawn_main" in cmdline(pid) or "graph.py" in cmdline(pid)]
