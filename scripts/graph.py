@@ -461,11 +461,15 @@ def run_single_process(nodes, params_file, run_dir, stop: Stop, priority: int | 
 
     import rclpy
     from dicycle_common.executors import make_executor
+    from rclpy.signals import SignalHandlerOptions
 
     if priority:                          # one process: the whole graph gets it, before DDS starts
         from dicycle_common.realtime import apply
         print(f"graph: realtime priority: {apply(priority).message}", flush=True)
-    rclpy.init(args=None)
+    # SIGINT and SIGTERM stay with main()'s handler (stop.signal, checked every 0.1 s), as in a
+    # node process (node_main): rclpy's own would shut the context down, and a Ctrl-C while the
+    # nodes are being built then failed their construction ("context is invalid") with no verdict
+    rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
     executor = make_executor()
     instances = []
     try:
