@@ -39,8 +39,8 @@ class GraphNode:
 
     def discover(self, spin_time: float) -> None:
         """Spin at least DISCOVERY_MIN, then until the graph (nodes, topics and services) has not
-        grown for DISCOVERY_QUIET, holds a node besides this one, and every endpoint seen belongs
-        to a node seen; at most spin_time. Measured here: the other participants answer 0.2-0.7 s
+        grown for DISCOVERY_QUIET, holds a node besides this one, every endpoint seen belongs to
+        a node seen and every node seen has a service seen; at most spin_time. Measured here: the other participants answer 0.2-0.7 s
         after start, then all within 0.3 s. Services count too: under load (the full suite) a
         service list once missed the plant's parameter services that came after its topics."""
         start = last_change = time.monotonic()
@@ -54,8 +54,20 @@ class GraphNode:
             if now != seen:
                 seen, last_change = now, t
             elif (t - start >= DISCOVERY_MIN and t - last_change >= DISCOVERY_QUIET and len(now[0]) > 1
-                  and self._owned(now[1])):
+                  and self._owned(now[1]) and self._services_seen(now[0])):
                 break
+
+    def _services_seen(self, nodes) -> bool:
+        """Every node seen has a service seen: an rclpy or rclcpp node has its parameter services
+        (a node without any only makes discovery last its full spin_time). Under load a node's
+        services were once still missing after its topics had gone quiet."""
+        for name, namespace in nodes:
+            try:
+                if not self.node.get_service_names_and_types_by_node(name, namespace):
+                    return False
+            except Exception:            # the node went away meanwhile: the graph changes again
+                return False
+        return True
 
     def _owned(self, topics) -> bool:
         known = {(n, ns) for n, ns in self.node.get_node_names_and_namespaces()}
