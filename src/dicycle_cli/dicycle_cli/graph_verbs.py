@@ -18,7 +18,7 @@ from .messages import MessageError, fill, interface_class, parse_values, to_yaml
 
 
 DISCOVERY_MIN = 1.0       # [s] no answer may come before this (measured up to 0.7 s)
-DISCOVERY_QUIET = 0.3     # [s] no change for this long once answers came (they came within 0.3 s)
+DISCOVERY_QUIET = 0.6     # [s] no change for this long once answers came (idle: within 0.3 s; the full suite: later)
 
 
 class CliError(ValueError):
