@@ -4,6 +4,7 @@ import json
 import math
 import os
 import shutil
+import struct
 import subprocess
 import sys
 
@@ -112,6 +113,38 @@ def test_sqlite3_storage_and_the_writer_refuses_bad_use(tmp_path):
         BagWriter(tmp_path / "x", "rosbag1", typestore=store)
     with pytest.raises(BagError, match="too short"):
         header_stamp_ns(b"\x00\x01\x00")
+
+
+@pytest.mark.parametrize("offset_ns", [0, 1_765_000_000_123_456_789])
+def test_the_fast_mcap_write_gives_the_bytes_of_rosbags_own_write(tmp_path, offset_ns):
+    """BagWriter's MCAP fast path against rosbags' McapWriter.write: several topics, message
+    sizes from 12 bytes to 40 kB (so chunks close on size), a flush mid-way, equal stamps and a
+    stamp out of order; the .mcap and metadata.yaml must be equal byte for byte."""
+    import random
+    store = dicycle_typestore()
+    rng = random.Random(14)
+    topics = {"/wheel_torque": "dicycle_msgs/msg/WheelTorque", "/tilt": "dicycle_msgs/msg/TiltEstimate",
+              "/clock": "rosgraph_msgs/msg/Clock"}
+    messages = []
+    for k in range(3000):
+        stamp = k // 3 * 10_000_000 if k != 1500 else 3_000_000
+        payload = rng.randbytes(rng.choice([4, 60, 300, 8]) if k % 50 else 40_000)
+        raw = b"\x00\x01\x00\x00" + struct.pack("<iI", stamp // 1_000_000_000, stamp % 1_000_000_000) + payload
+        messages.append((rng.choice(sorted(topics)), raw))
+    files = {}
+    for fast in (True, False):
+        path = tmp_path / f"fast_{fast}" / "bag"          # the same name: metadata.yaml holds it
+        with BagWriter(path, "mcap", {"k": [1, 2]}, typestore=store, log_time_offset_ns=offset_ns, fast=fast) as bag:
+            assert bag._fast_mcap is fast
+            for topic, msgtype in topics.items():
+                bag.add_topic(topic, msgtype)
+            for k, (topic, raw) in enumerate(messages):
+                bag.write(topic, raw)
+                if k == 1234:
+                    bag.flush()
+        files[fast] = {name: (path / name).read_bytes() for name in ("metadata.yaml", "bag.mcap")}
+    assert files[True] == files[False]
+    assert len(files[True]["bag.mcap"]) > 2 * 2**20          # chunks closed on size (1 MiB)
 
 
 class TiltCollector(Node):

@@ -228,3 +228,23 @@ def test_encoder_speed_variance_formula():
     err = np.array(speeds[1:]) - np.array(true[1:])
     assert abs(err.mean()) < 0.01
     assert np.var(err) == pytest.approx(enc.speed_variance(0.01), rel=0.1)
+
+
+@pytest.mark.parametrize("lsb, top", [(0.0123, 39.1), (0.0, 5.0), (2.0 ** -7, 3.0)])
+def test_the_adc_conversion_gives_the_bits_of_round_then_clip(lsb, top):
+    """imu._convert computes np.clip(np.round(v / lsb) * lsb, -top, top) (np.clip(v, ...) for an
+    ideal ADC) in cheaper calls: the same bits on arrays and scalars, halves of the code grid,
+    signed zeros and values beyond the range."""
+    from dicycle_estimator.imu import _convert
+    rng = np.random.default_rng(7)
+    values = np.concatenate([rng.normal(0.0, 2.0 * top, 20000), (np.arange(-400, 400) + 0.5) * (lsb or 0.01),
+                             [-0.0, 0.0, -0.3 * (lsb or 1.0), 0.3 * (lsb or 1.0), 1e300, -1e300]])
+    expect = np.clip(np.round(values / lsb) * lsb, -top, top) if lsb else np.clip(values, -top, top)
+    assert np.array_equal(_convert(values, lsb, top).view(np.int64), expect.view(np.int64))
+    for k in range(0, len(values), 37):
+        got = np.float64(_convert(values[k], lsb, top))
+        assert got.view(np.int64) == np.float64(expect[k]).view(np.int64), values[k]
+    for three in values[:3000].reshape(-1, 3):
+        assert np.array_equal(_convert(three, lsb, top).view(np.int64),
+                              (np.clip(np.round(three / lsb) * lsb, -top, top) if lsb else
+                               np.clip(three, -top, top)).view(np.int64))

@@ -29,6 +29,7 @@ from pathlib import Path
 import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.enums import CompressionMode
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -99,20 +100,45 @@ def message_class(msgtype: str):
         raise BagError(f"no installed message type {msgtype!r}: {err}") from err
 
 
+_STAMP = {True: struct.Struct("<iI"), False: struct.Struct(">iI")}
+
+
 def header_stamp_ns(raw: bytes) -> int:
     """Stamp [ns] of a CDR message whose first field is a Header or a builtin Time."""
     if len(raw) < 12:
         raise BagError(f"message of {len(raw)} bytes is too short to hold a stamp")
-    little = raw[1] == 1
-    sec, nsec = struct.unpack("<iI" if little else ">iI", raw[4:12])
+    sec, nsec = _STAMP[raw[1] == 1].unpack_from(raw, 4)
     return sec * 1_000_000_000 + nsec
+
+
+# an MCAP Message record: opcode 0x05, record length, channel id, sequence 0, log and publish time
+_MCAP_MESSAGE = struct.Struct("<BQHIQQ")
+_MCAP_MESSAGE_FIELDS = _MCAP_MESSAGE.size - 9
+
+
+def _mcap_write(storage: McapWriter, channel: int, timestamp: int, data: bytes) -> None:
+    """rosbags' McapWriter.write (rosbags 0.11.9, uncompressed messages) in one struct.pack:
+    the same bytes, chunk index and statistics (test_bags.py writes both ways and compares the
+    files), at about a third of the cost; the batch engine writes 10,809 messages a run."""
+    storage.message_start_time = min(timestamp, storage.message_start_time)
+    storage.message_end_time = max(timestamp, storage.message_end_time)
+    storage.channel_stats[channel] += 1
+    chunk = storage.chunk
+    chunk.message_start_time = min(timestamp, chunk.message_start_time)
+    chunk.message_end_time = max(timestamp, chunk.message_end_time)
+    bio = chunk.bio
+    chunk.msgs[channel].append((timestamp, bio.tell()))
+    bio.write(_MCAP_MESSAGE.pack(0x05, _MCAP_MESSAGE_FIELDS + len(data), channel, 0, timestamp, timestamp))
+    bio.write(data)
+    if bio.tell() > 2**20:
+        storage.close_chunk()
 
 
 class BagWriter:
     """A rosbag2 bag being written; close() (or the context manager) finishes it cleanly."""
 
     def __init__(self, path, storage: str = "mcap", metadata: dict | None = None, typestore=None,
-                 log_time_offset_ns: int = 0):
+                 log_time_offset_ns: int = 0, fast: bool = True):
         if storage not in STORAGES:
             raise BagError(f"storage must be one of {sorted(STORAGES)}, got {storage!r}")
         self.path = Path(path)
@@ -121,6 +147,10 @@ class BagWriter:
         self.typestore = typestore or dicycle_typestore()
         self._writer = Writer(self.path, version=9, storage_plugin=STORAGES[storage])
         self._writer.open()
+        # rosbags' own write checks the connection against a list of dataclasses (by value) per
+        # message; this writer only writes connections it added itself
+        self._fast_mcap = (fast and type(self._writer.storage) is McapWriter
+                           and self._writer.compression_mode == CompressionMode.NONE)
         self.log_time_offset_ns = int(log_time_offset_ns)
         metadata = dict(metadata or {})
         if self.log_time_offset_ns:
@@ -142,8 +172,16 @@ class BagWriter:
         return self._connections[topic]
 
     def write(self, topic: str, raw: bytes, stamp_ns: int | None = None) -> None:
-        stamp = header_stamp_ns(raw) if stamp_ns is None else stamp_ns
-        self._writer.write(self._connections[topic], stamp + self.log_time_offset_ns, raw)
+        stamp = (header_stamp_ns(raw) if stamp_ns is None else stamp_ns) + self.log_time_offset_ns
+        connection = self._connections[topic]
+        if self._fast_mcap:
+            w = self._writer                 # what rosbags' Writer.write keeps for metadata.yaml
+            _mcap_write(w.storage, connection.id, stamp, raw)
+            w.counts[connection.id] += 1
+            w.min_timestamp = min(stamp, w.min_timestamp)
+            w.max_timestamp = max(stamp, w.max_timestamp)
+        else:
+            self._writer.write(connection, stamp, raw)
         self.counts[topic] += 1
 
     def flush(self) -> None:

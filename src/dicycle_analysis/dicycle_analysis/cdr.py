@@ -14,6 +14,7 @@ its fields in order, with no padding of its own.
 """
 from __future__ import annotations
 
+import functools
 import importlib
 import re
 import struct
@@ -28,6 +29,14 @@ PRIMITIVES = {                                # IDL type: (struct code, size = a
 _ARRAY = re.compile(r"^(.+)\[(\d+)\]$")
 _SEQUENCE = re.compile(r"^sequence<(.+?)(, \d+)?>$")
 _U32 = struct.Struct("<I")
+
+
+@functools.lru_cache(maxsize=4096)
+def _string_body(text: str) -> bytes:
+    """A CDR string after its alignment: length with the NUL, UTF-8 bytes, NUL. Cached: a run
+    writes the same few frame ids, sources and reasons thousands of times."""
+    data = text.encode("utf-8")
+    return _U32.pack(len(data) + 1) + data + b"\x00"
 
 
 class CdrError(ValueError):
@@ -141,11 +150,8 @@ class Encoder:
         zeros = tuple(pad * n for n in range(8))
 
         def string(buf, text: str) -> None:
-            data = text.encode("utf-8")
             buf += zeros[-(len(buf) - 4) % 4]
-            buf += _U32.pack(len(data) + 1)
-            buf += data
-            buf += b"\x00"
+            buf += _string_body(text)
 
         self.source, consts, self.fixed_size = _source(cls, pad)
         scope = dict(consts, ZEROS=zeros, U32=_U32, struct=struct, string=string)

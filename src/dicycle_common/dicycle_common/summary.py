@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import csv
 import math
+import operator
 import sys
 
 SETTLE_BAND_DEG = 0.5   # settling_time_s: the last time |pitch| left this band [deg]
@@ -54,6 +55,7 @@ class StateCsvWriter:
         self._csv.writerow(CSV_FIELDS)
         self._csv.writerow(CSV_UNITS)
         self._last_stamp = None
+        self._fields = operator.attrgetter(*CSV_FIELDS[1:])
 
     def write(self, msg) -> None:
         stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
@@ -61,7 +63,7 @@ class StateCsvWriter:
             return
         self._last_stamp = stamp
         t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        self._csv.writerow([f"{t:.6f}"] + [repr(getattr(msg, f)) for f in CSV_FIELDS[1:]])
+        self._csv.writerow([f"{t:.6f}", *map(repr, self._fields(msg))])
         if self._flush_rows:
             self._file.flush()
 

@@ -15,7 +15,7 @@ import numpy as np
 from .model import (FULL_STATE_NAMES, SIMPLIFIED_STATE_NAMES, FullModelParams,
                     accelerations_for, dynamics_for, energy, packed)
 from .params import ParameterError
-from .terrain import terrain_array
+from .terrain import WheelPath, terrain_array
 
 
 class SimulationError(RuntimeError):
@@ -64,6 +64,7 @@ class Simulator:
         self.inputs = np.zeros(3)
         self._outputs = None                   # of the current state; advance() clears it
         terrain = terrain_array(params.terrain)
+        self._radius = params.vehicle.wheel_radius if self.full else params.pendulum.wheel_radius
         self.compiled = compiled and terrain is not None
         if self.compiled:
             from . import equations          # numba loads only where a plant is simulated
@@ -122,11 +123,24 @@ class Simulator:
             self._outputs = self._compute_outputs()
         return dict(self._outputs)
 
+    def _path_accelerations_energy(self):
+        """(q_ddot, WheelPath, energy [J]) at the current state and inputs: the compiled path
+        evaluates the wheel path once for both (what accelerations() and energy() evaluate)."""
+        if not self.compiled:
+            acc, w = self.accelerations()
+            return acc, w, self.energy()
+        from . import equations
+        p, terrain = self._arrays
+        path = equations.terrain_path(terrain, float(self.x[0]), self._radius)
+        acc = equations.accelerations(self.x, self.inputs, p, path)
+        return ([float(a) for a in acc], WheelPath.from_array(path),
+                float(equations.energy(self.x, p, path)))
+
     def _compute_outputs(self) -> dict:
         x, n = self.x, self.n
-        acc, w = self.accelerations()
+        acc, w, energy_now = self._path_accelerations_energy()
         du, ddu = x[n], acc[0]
-        r = self.params.vehicle.wheel_radius if self.full else self.params.pendulum.wheel_radius
+        r = self._radius
         out = {
             "model": "full" if self.full else "simplified",
             "x": w.cx, "x_dot": w.dcx * du, "x_ddot": w.dcx * ddu + w.ddcx * du * du,
@@ -141,7 +155,7 @@ class Simulator:
             "ground_slope": math.atan(w.ground.h1),
             "wheel_torque": self.inputs[0], "rider_torque": self.inputs[1],
             "pedal_torque": self.inputs[2],
-            "energy": self.energy(), "step": self.steps,
+            "energy": energy_now, "step": self.steps,
         }
         out["rider_pitch"] = out["pitch"] + out["rider_angle"]
         return {k: (float(v) if not isinstance(v, (str, int)) else v) for k, v in out.items()}

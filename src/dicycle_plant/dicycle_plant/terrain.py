@@ -49,7 +49,8 @@ class WheelPath(NamedTuple):
     @classmethod
     def from_array(cls, w) -> "WheelPath":
         """From equations.py's wheel path array."""
-        return cls(*(float(v) for v in w[:8]), ground=Ground(*(float(v) for v in w[8:12])))
+        v = w[:12].tolist()                # Python floats, as float() of each entry
+        return cls(*v[:8], ground=Ground(*v[8:]))
 
 
 @dataclass(frozen=True)
