@@ -248,3 +248,18 @@ def test_the_adc_conversion_gives_the_bits_of_round_then_clip(lsb, top):
         assert np.array_equal(_convert(three, lsb, top).view(np.int64),
                               (np.clip(np.round(three / lsb) * lsb, -top, top) if lsb else
                                np.clip(three, -top, top)).view(np.int64))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_scalar_low_pass_channel_gives_the_bits_of_a_one_entry_array_channel(seed):
+    """The gyro's channel runs on Python floats: the same outputs, bit for bit, and the same
+    generator state after, as the channel on a 1-entry array (its form before)."""
+    inputs = np.random.default_rng(100 + seed).normal(0.0, 2.0, 500)
+    rng_scalar, rng_array = np.random.default_rng(seed), np.random.default_rng(seed)
+    scalar = LowPassChannel(30.0, 0.01, 0.004, rng_scalar)
+    array = LowPassChannel(30.0, 0.01, np.array([0.004]), rng_array)
+    for u in inputs:
+        got, expect = scalar.step(float(u)), array.step(np.array([u]))
+        assert isinstance(got, float)
+        assert np.float64(got).view(np.int64) == expect.view(np.int64)[0]
+    assert rng_scalar.bit_generator.state == rng_array.bit_generator.state

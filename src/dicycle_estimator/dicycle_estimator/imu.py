@@ -22,28 +22,36 @@ from .mount import Mount, body_kinematics
 
 
 class LowPassChannel:
-    """Exact discretisation of  T y' = u + n - y  for sampled, linearly interpolated u."""
+    """Exact discretisation of  T y' = u + n - y  for sampled, linearly interpolated u.
 
-    def __init__(self, cutoff_hz: float, period: float, sigma: np.ndarray, rng: np.random.Generator):
+    sigma an array: a channel per entry (u, y arrays); sigma a scalar: one channel on Python
+    floats (the gyro), the same IEEE operations as on a 1-entry array without numpy's per-call
+    cost, and the same draws (Generator.standard_normal() is standard_normal((1,))[0])."""
+
+    def __init__(self, cutoff_hz: float, period: float, sigma, rng: np.random.Generator):
         self.tc = 1.0 / (2.0 * math.pi * cutoff_hz)
         self.h = period
         self.a = math.exp(-period / self.tc)
-        self.sigma = np.asarray(sigma, dtype=float)
+        self.scalar = np.ndim(sigma) == 0
+        self.sigma = float(sigma) if self.scalar else np.asarray(sigma, dtype=float)
+        self._shape = None if self.scalar else self.sigma.shape
         self.rng = rng
-        self.noise = self.sigma * rng.standard_normal(self.sigma.shape)   # stationary start
+        self.noise = self.sigma * rng.standard_normal(self._shape)   # stationary start
+        # the recursion's constant factors, each the value the expression had in step()
+        self._hold = 1.0 - self.a
+        self._ramp = self.h - self.tc * (1.0 - self.a)
+        self._drive = self.sigma * math.sqrt(1.0 - self.a ** 2)
         self.y = None
         self.u = None
 
-    def step(self, u: np.ndarray) -> np.ndarray:
-        u = np.asarray(u, dtype=float)
+    def step(self, u):
+        u = float(u) if self.scalar else np.asarray(u, dtype=float)
         if self.y is None:
-            self.y = u.copy()
+            self.y = u if self.scalar else u.copy()
         else:
             slope = (u - self.u) / self.h
-            self.y = (self.a * self.y + (1.0 - self.a) * self.u
-                      + slope * (self.h - self.tc * (1.0 - self.a)))
-            self.noise = (self.a * self.noise + self.sigma * math.sqrt(1.0 - self.a ** 2)
-                          * self.rng.standard_normal(self.sigma.shape))
+            self.y = self.a * self.y + self._hold * self.u + slope * self._ramp
+            self.noise = self.a * self.noise + self._drive * self.rng.standard_normal(self._shape)
         self.u = u
         return self.y + self.noise
 
@@ -126,11 +134,12 @@ class SimulatedImu:
             self.accel_bias -= (self.cross - np.eye(3)) @ np.array([0.0, 0.0, GRAVITY])
         self.gyro_bias = g.bias_bound * DEG * rng.uniform(-1.0, 1.0)
         self._accel = LowPassChannel(a.bandwidth, cfg.period, cfg.accel_sigma, rng)
-        self._gyro = LowPassChannel(g.bandwidth, cfg.period, np.array([cfg.gyro_sigma]), rng)
+        self._gyro = LowPassChannel(g.bandwidth, cfg.period, cfg.gyro_sigma, rng)
         self._walk_a = GRAVITY * a.bias_walk * math.sqrt(cfg.period)
         self._walk_g = g.bias_walk * DEG * math.sqrt(cfg.period)
-        self._top_a = top_code(cfg.accel_lsb, a.range_si)
-        self._top_g = top_code(cfg.gyro_lsb, g.range_si)
+        self._lsb_a, self._lsb_g = cfg.accel_lsb, cfg.gyro_lsb
+        self._top_a = top_code(self._lsb_a, a.range_si)
+        self._top_g = top_code(self._lsb_g, g.range_si)
         self.samples = 0
 
     def sample(self, specific_force, pitch_rate: float):
@@ -143,11 +152,10 @@ class SimulatedImu:
             self.accel_bias = self.accel_bias + self._walk_a * self._rng.standard_normal(3)
             self.gyro_bias += self._walk_g * self._rng.standard_normal()
         self.samples += 1
-        cfg = self.config
         accel = self._accel.step(self.cross @ f) + self.accel_bias
-        rate = self._gyro.step(np.array([pitch_rate]))[0] + self.gyro_bias
-        accel = _convert(accel, cfg.accel_lsb, self._top_a)
-        rate = float(_convert(rate, cfg.gyro_lsb, self._top_g))
+        rate = self._gyro.step(pitch_rate) + self.gyro_bias
+        accel = _convert(accel, self._lsb_a, self._top_a)
+        rate = float(_convert(rate, self._lsb_g, self._top_g))
         return accel, rate
 
 
