@@ -147,6 +147,25 @@ def test_the_fast_mcap_write_gives_the_bytes_of_rosbags_own_write(tmp_path, offs
     assert len(files[True]["bag.mcap"]) > 2 * 2**20          # chunks closed on size (1 MiB)
 
 
+def test_annotate_writes_the_text_of_pyyamls_pure_python_safe_dump(tmp_path):
+    """annotate() loads and dumps metadata.yaml with libyaml where PyYAML has it; the file is
+    the one yaml.safe_dump (pure Python) writes, long JSON values and non-ASCII text included."""
+    import yaml
+    store = dicycle_typestore()
+    path = tmp_path / "bag"
+    long_json = {"parameters": {f"k{i}": i * 0.1 for i in range(300)}, "note": "Schräglage ±2°"}
+    with BagWriter(path, "mcap", {"scenario": long_json, "plain": "x" * 500}, typestore=store) as bag:
+        bag.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+        bag.write("/clock", b"\x00\x01\x00\x00" + struct.pack("<iI", 1, 2))
+    before = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
+    from dicycle_analysis.bags import annotate
+    annotate(path, "dicycle_result", {"verdict": "balanced", "verdict_line": "ok: ±0.5° " * 20, "exit_code": 0})
+    before["rosbag2_bagfile_information"]["custom_data"]["dicycle_result"] = json.dumps(
+        {"verdict": "balanced", "verdict_line": "ok: ±0.5° " * 20, "exit_code": 0})
+    assert (path / "metadata.yaml").read_text(encoding="utf-8") == yaml.dump(before, Dumper=yaml.SafeDumper,
+                                                                             sort_keys=False)
+
+
 class TiltCollector(Node):
     def __init__(self):
         super().__init__("tilt_collector")

@@ -275,19 +275,25 @@ def log_time_offset_ns(path) -> int:
         raise BagError(f"bag {path}: custom_data {LOG_TIME_OFFSET_KEY} is not an integer [ns]") from err
 
 
+# libyaml's safe loader and dumper where PyYAML has them: the text of yaml.safe_dump (test_bags.py)
+# at a tenth of the cost; every run's bag is annotated once
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_YAML_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
 def annotate(path, key: str, value) -> None:
     """Add (or replace) one custom_data entry (JSON-encoded) in a closed bag's metadata.yaml,
     e.g. the run's verdict once the run has ended; the message data are not touched."""
     meta = Path(path, "metadata.yaml")
     if not meta.exists():
         raise BagError(f"{path} has no metadata.yaml (not closed?); cannot annotate it")
-    info = yaml.safe_load(meta.read_text(encoding="utf-8")) or {}
+    info = yaml.load(meta.read_text(encoding="utf-8"), Loader=_YAML_LOADER) or {}
     bag_info = info.setdefault("rosbag2_bagfile_information", {})
     custom = bag_info.get("custom_data") or {}
     custom[str(key)] = value if isinstance(value, str) else json.dumps(value)
     bag_info["custom_data"] = custom
     tmp = meta.with_suffix(".yaml.tmp")
-    tmp.write_text(yaml.safe_dump(info, sort_keys=False), encoding="utf-8")
+    tmp.write_text(yaml.dump(info, Dumper=_YAML_DUMPER, sort_keys=False), encoding="utf-8")
     os.replace(tmp, meta)
 
 

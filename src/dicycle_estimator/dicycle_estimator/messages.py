@@ -23,9 +23,8 @@ def raw_imu_message(stamp, frame_id: str, accel, rate: float, accel_var, rate_va
     msg.orientation_covariance[0] = -1.0          # REP-145 / Imu.msg: no orientation estimate
     msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(a) for a in accel)
     msg.angular_velocity.y = float(rate)
-    cov = np.zeros(9)
-    cov[[0, 4, 8]] = accel_var
-    msg.linear_acceleration_covariance = cov.tolist()
+    vx, vy, vz = np.broadcast_to(np.asarray(accel_var, dtype=float), 3).tolist()
+    msg.linear_acceleration_covariance = [vx, 0.0, 0.0, 0.0, vy, 0.0, 0.0, 0.0, vz]
     msg.angular_velocity_covariance = [UNMEASURED_RATE_VARIANCE, 0.0, 0.0, 0.0, float(rate_var), 0.0,
                                        0.0, 0.0, UNMEASURED_RATE_VARIANCE]
     return msg
@@ -75,7 +74,7 @@ def tilt_message(raw: Imu, est, tracker: TiltTracker, types=ROS_TYPES) -> TiltEs
     if est.covariance is not None:
         msg.theta_variance = float(est.covariance[0, 0])
         msg.gyro_bias_variance = float(est.covariance[1, 1])
-        msg.covariance = [float(v) for v in est.covariance.ravel()]
+        msg.covariance = np.asarray(est.covariance, dtype=float).ravel().tolist()
     else:
         msg.theta_variance = msg.gyro_bias_variance = math.nan
     msg.theta_rate_variance = float(est.rate_variance)
