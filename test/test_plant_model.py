@@ -165,3 +165,27 @@ def test_simplified_model_satisfies_paper_eqs_17_18():
         eq18 = (-mp * r * l * math.cos(th) * ddphi - (p.inertia + mp * l ** 2) * ddth
                 + mp * g * l * math.sin(th))
         assert_allclose([eq17, eq18], [tau_w - tau_h] * 2, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("terrain", ["flat", "bump"])
+@pytest.mark.parametrize("full", [True, False])
+def test_the_compiled_outputs_are_the_bits_of_the_model_functions(terrain, full):
+    """Simulator.outputs() evaluates the wheel path once for the accelerations and the energy
+    (compiled path); the result must be what model.accelerations_for and model.energy give at
+    the same state and inputs, bit for bit, across the bump and under torque."""
+    from dicycle_plant.model import accelerations_for
+    from dicycle_plant.simulation import initial_state
+    params = FullModelParams(terrain=make_terrain(terrain))
+    params = params if full else SimplifiedModelParams.from_full(params)
+    sim = Simulator(params, initial_state(params, pitch=0.02, speed=1.5))
+    assert sim.compiled
+    for k in range(250):
+        sim.advance(10, [3.0 * math.sin(0.1 * k), 0.5, 0.1])
+        out = sim.outputs()
+        acc, w = accelerations_for(params)(sim.x, sim.inputs, params)
+        assert out["energy"] == energy(sim.x, params)
+        assert out["pitch_accel"] == acc[1] and out["x"] == w.cx and out["ground_height"] == w.ground.h
+        du = sim.x[sim.n]
+        assert out["x_ddot"] == w.dcx * acc[0] + w.ddcx * du * du
+        assert out["z_ddot"] == w.dcz * acc[0] + w.ddcz * du * du
+    assert out["x"] > 3.0                       # the wheel has crossed the bump's place

@@ -113,7 +113,7 @@ def _convert(value, lsb: float, top: float):
     """The ADC's reading of an output: rounded to the code grid, then clipped to the top code,
     so no reading exceeds the sensor's range (ideal ADC, lsb = 0: clipped only)."""
     # np.rint is what np.round(x) calls for floats, and minimum(maximum()) is clip's definition
-    # for finite values: the same bits at half the cost (test_imu.py); two calls each sample
+    # for finite values: the same bits at half the cost (test_sensors.py); two calls each sample
     if lsb == 0.0:
         return np.minimum(np.maximum(value, -top), top)
     return np.minimum(np.maximum(np.rint(value / lsb) * lsb, -top), top)
