@@ -15,7 +15,7 @@ from conftest import ROOT
 
 SRC = Path(ROOT, "src")
 PURE = {
-    "dicycle_common": ("errors", "defaults", "pairing", "summary", "controller_states", "realtime"),
+    "dicycle_common": ("errors", "defaults", "pairing", "summary", "controller_states", "realtime", "slow_poll"),
     "dicycle_plant": ("params", "equations", "terrain", "model", "linear", "simulation", "rider",
                       "loop", "verdict", "config", "messages"),
     "dicycle_estimator": ("sensors", "imu", "mount", "kalman", "complementary", "tracker", "config",

@@ -220,3 +220,21 @@ def test_an_unknown_executor_is_refused(monkeypatch):
     monkeypatch.setenv("DICYCLE_EXECUTOR", "fastest")
     with pytest.raises(ValueError, match="DICYCLE_EXECUTOR must be one of"):
         make_executor()
+
+
+@pytest.mark.parametrize("now, due, timeout, has_slow, expect", [
+    (5.00, 5.00, None, True, (True, 5.10, None)),        # due now: this wait includes them
+    (5.20, 5.00, 0.50, True, (True, 5.30, 0.50)),        # overdue: included, the timeout as asked
+    (5.00, 5.08, None, True, (False, 5.08, 0.08)),       # not due: a wait forever is capped
+    (5.00, 5.08, -1.0, True, (False, 5.08, 0.08)),       # rclpy's "forever" as a negative timeout
+    (5.00, 5.08, 0.02, True, (False, 5.08, 0.02)),       # a shorter timeout stays
+    (5.00, 5.08, 0.50, True, (False, 5.08, 0.08)),       # a longer one is capped
+    (5.00, 5.00, None, False, (False, 5.00, None)),      # no services or events: nothing changes
+    (5.00, 9.00, 0.30, False, (False, 9.00, 0.30)),
+])
+def test_the_slow_poll_plan_of_a_wait(now, due, timeout, has_slow, expect):
+    from dicycle_common.slow_poll import plan_wait
+    got = plan_wait(now, due, timeout, has_slow)
+    assert got.poll_slow is expect[0]
+    assert got.due == pytest.approx(expect[1])
+    assert (got.timeout_sec is None) if expect[2] is None else got.timeout_sec == pytest.approx(expect[2])

@@ -30,6 +30,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 
+from .slow_poll import SLOW_POLL_PERIOD, plan_wait  # noqa: F401  (SLOW_POLL_PERIOD: this module's API)
+
 KINDS = ("lean", "single", "events")
 
 
@@ -51,8 +53,7 @@ class _Plan(NamedTuple):
 # on every wait. Adding every publisher's and subscription's two event handlers to every wait
 # cost 15 % of a single-process run (3.05 -> 2.6 s, 12 s simulated), and each node's six
 # parameter services as much again. Between polls the wait is capped, so that a request or an
-# event waits at most this long.
-SLOW_POLL_PERIOD = 0.1
+# event waits at most this long (the schedule: slow_poll.py, tested without ROS).
 
 
 class LeanExecutor(SingleThreadedExecutor):
@@ -104,14 +105,8 @@ class LeanExecutor(SingleThreadedExecutor):
                 self._call(gc.callback)
             return None
         wait_set = self._wait_set
-        now = time.monotonic()
-        slow = plan.events or plan.services
-        poll_slow = slow and now >= self._slow_due
-        if poll_slow:
-            self._slow_due = now + SLOW_POLL_PERIOD
-        elif slow:
-            until_due = self._slow_due - now
-            timeout_sec = until_due if timeout_sec is None or timeout_sec < 0 else min(timeout_sec, until_due)
+        poll_slow, self._slow_due, timeout_sec = plan_wait(time.monotonic(), self._slow_due, timeout_sec,
+                                                           bool(plan.events or plan.services))
         handles = plan.handles if poll_slow else plan.fast_handles
         entered = []
         try:
