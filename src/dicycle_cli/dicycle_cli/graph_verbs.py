@@ -40,9 +40,10 @@ class GraphNode:
     def discover(self, spin_time: float) -> None:
         """Spin at least DISCOVERY_MIN, then until the graph (nodes, topics and services) has not
         grown for DISCOVERY_QUIET, holds a node besides this one, every endpoint seen belongs to
-        a node seen and every node seen has a service seen; at most spin_time. Measured here: the other participants answer 0.2-0.7 s
-        after start, then all within 0.3 s. Services count too: under load (the full suite) a
-        service list once missed the plant's parameter services that came after its topics."""
+        a node seen and every node seen has a service seen; at most spin_time. Measured here:
+        the other participants answer 0.2-0.7 s after start, then all within 0.3 s. Services
+        count too: under load (the full suite) a service list once missed the plant's parameter
+        services that came after its topics."""
         start = last_change = time.monotonic()
         seen = None
         while time.monotonic() - start < spin_time:

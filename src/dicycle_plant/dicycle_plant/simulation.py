@@ -68,6 +68,7 @@ class Simulator:
         self.compiled = compiled and terrain is not None
         if self.compiled:
             from . import equations          # numba loads only where a plant is simulated
+            self._equations = equations
             self._advance = equations.advance
             self._arrays = (packed(params), terrain)
             # load the machine code now (from the disk cache: about 0.5 s), not in the first period
@@ -129,8 +130,7 @@ class Simulator:
         if not self.compiled:
             acc, w = self.accelerations()
             return acc, w, self.energy()
-        from . import equations
-        p, terrain = self._arrays
+        equations, (p, terrain) = self._equations, self._arrays
         path = equations.terrain_path(terrain, float(self.x[0]), self._radius)
         acc = equations.accelerations(self.x, self.inputs, p, path)
         return ([float(a) for a in acc], WheelPath.from_array(path),
