@@ -375,3 +375,78 @@ def test_noise_follows_the_samples_rate_when_it_is_not_the_configured_one():
     fixed = TiltKalman(noise_from_imu(configured))
     feed(TiltTracker(fixed), samples)
     assert fixed.rate_mismatch is None and fixed.noise.gyro_psd != pytest.approx(filt.noise.gyro_psd, rel=0.05)
+
+
+def test_the_axis_quaternions_are_scipys_bit_for_bit():
+    """matrix_quaternion replaces scipy's Rotation in the estimator's start-up: on every axis
+    map, and on random rotations, it must give the same bits."""
+    import itertools
+
+    from scipy.spatial.transform import Rotation
+
+    from dicycle_estimator.tracker import AXES, matrix_quaternion
+    maps = []
+    for forward, up in itertools.product(AXES, AXES):
+        if AXES[forward][0] != AXES[up][0]:
+            maps.append(AxisMap(forward, up).matrix())
+    assert len(maps) == 24
+    rng = np.random.default_rng(7)
+    rotations = [Rotation.random(random_state=rng).as_matrix() for _ in range(500)]
+    for m in maps + rotations:
+        assert matrix_quaternion(m) == tuple(float(v) for v in Rotation.from_matrix(m).as_quat())
+
+
+@pytest.mark.parametrize("dim_x", [2, 3, 4])
+def test_the_lean_kalman_filter_is_filterpys_bit_for_bit(dim_x):
+    """filterpy_kalman runs filterpy's own kalman_filter.py without its package's imports: the
+    same predicts and updates, with H, R and u varying, give the same bits as
+    filterpy.kalman.KalmanFilter, and the log-likelihood (which loads scipy) agrees."""
+    import inspect
+
+    from filterpy.kalman import KalmanFilter
+
+    from dicycle_estimator.filterpy_kalman import kalman_filter_class
+    lean_class = kalman_filter_class()
+    assert lean_class is not KalmanFilter
+    assert inspect.getsource(lean_class) == inspect.getsource(KalmanFilter)
+    rng = np.random.default_rng(dim_x)
+    filters = [cls(dim_x=dim_x, dim_z=1, dim_u=1) for cls in (lean_class, KalmanFilter)]
+    a = rng.normal(size=(dim_x, dim_x))
+    start = (rng.normal(size=(dim_x, 1)), a @ a.T + np.eye(dim_x),
+             np.eye(dim_x) + 0.01 * rng.normal(size=(dim_x, dim_x)), rng.normal(size=(dim_x, 1)),
+             1e-4 * np.eye(dim_x))
+    for kf in filters:
+        kf.inv = np.reciprocal
+        kf.x, kf.P, kf.F, kf.B, kf.Q = (v.copy() for v in start)
+    for _ in range(200):
+        u = np.array([[rng.normal()]])
+        z = np.array([[rng.normal()]])
+        R = np.array([[rng.uniform(1e-4, 1.0)]])
+        H = rng.normal(size=(1, dim_x))
+        for kf in filters:
+            kf.predict(u=u)
+            kf.update(z, R=R, H=H)
+        assert np.array_equal(filters[0].x, filters[1].x)
+        assert np.array_equal(filters[0].P, filters[1].P)
+    assert filters[0].log_likelihood == filters[1].log_likelihood
+
+
+def test_the_estimator_starts_without_scipy():
+    """The estimator's filter, tracker and mount quaternion load neither scipy nor filterpy's
+    package (0.6 s of each start-up)."""
+    import json
+    import subprocess
+    import sys
+    code = ("import json, sys\n"
+            "from dicycle_estimator.config import ESTIMATOR_PARAMETERS, SENSOR_PARAMETERS, EstimatorConfig\n"
+            "from dicycle_estimator.defaults import node_defaults\n"
+            "from dicycle_estimator.tracker import TiltTracker\n"
+            "table = {**SENSOR_PARAMETERS, **ESTIMATOR_PARAMETERS}\n"
+            "values = {k: table[k][0](v) for k, v in node_defaults('sensors.yaml', 'estimator.yaml').items()}\n"
+            "cfg = EstimatorConfig.from_values(values)\n"
+            "tracker = TiltTracker(cfg.make_filter(aided=True), cfg.axes, cfg.max_gap)\n"
+            "cfg.axes.quaternion()\n"
+            "print(json.dumps([type(tracker.filter).__name__,\n"
+            "                  sorted(k for k in sys.modules if k.split('.')[0] in ('scipy', 'filterpy'))]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert json.loads(out.stdout) == ["TiltKalman", []]

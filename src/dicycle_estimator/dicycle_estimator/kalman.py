@@ -65,6 +65,7 @@ import numpy as np
 
 from dicycle_plant.params import GRAVITY
 
+from .filterpy_kalman import kalman_filter_class
 from .sensors import DEG, SensorError, quantisation_variance, sampled_rate_variance
 
 
@@ -206,8 +207,7 @@ class TiltKalman:
         self.state_names = ("theta", "gyro_bias") + (
             ("speed", "accel") if odometry else ("accel",) if self.acceleration else ())
         n = len(self.state_names)
-        from filterpy.kalman import KalmanFilter   # 0.7 s of imports (scipy.stats): only where a filter runs
-        self.kf = KalmanFilter(dim_x=n, dim_z=1, dim_u=1)
+        self.kf = kalman_filter_class()(dim_x=n, dim_z=1, dim_u=1)    # filterpy's, without scipy
         self.kf.inv = np.reciprocal       # filterpy's inverse hook: S is 1x1 for every update here
         self.h_accel = np.zeros((1, n))
         self.h_accel[0, 0] = 1.0

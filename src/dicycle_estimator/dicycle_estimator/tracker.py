@@ -45,8 +45,30 @@ class AxisMap:
 
     def quaternion(self) -> tuple:
         """(x, y, z, w) of the sensor frame's orientation in the body frame (of matrix())."""
-        from scipy.spatial.transform import Rotation
-        return tuple(float(v) for v in Rotation.from_matrix(self.matrix()).as_quat())
+        return matrix_quaternion(self.matrix())
+
+
+def matrix_quaternion(m) -> tuple:
+    """(x, y, z, w) of a proper rotation matrix m: Shepperd's method as scipy's
+    Rotation.from_matrix runs it (the largest of the diagonal and the trace picks the formula;
+    the first on a tie), without scipy's 0.23 s import in every estimator's start-up. On the 24
+    axis maps it gives scipy's bits (test_tilt_filters)."""
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    decision = [m[0, 0], m[1, 1], m[2, 2], trace]
+    choice = decision.index(max(decision))
+    q = [0.0, 0.0, 0.0, 0.0]
+    if choice == 3:
+        q[0], q[1], q[2] = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]
+        q[3] = 1.0 + trace
+    else:
+        i = choice
+        j, k = (i + 1) % 3, (i + 2) % 3
+        q[i] = 1.0 - trace + 2.0 * m[i, i]
+        q[j] = m[j, i] + m[i, j]
+        q[k] = m[k, i] + m[i, k]
+        q[3] = m[k, j] - m[j, k]
+    norm = math.sqrt(sum(float(v) * float(v) for v in q))
+    return tuple(float(v) / norm for v in q)
 
 
 def pitch_orientation(theta: float, body_sensor: tuple) -> tuple:
