@@ -189,3 +189,36 @@ def test_the_compiled_outputs_are_the_bits_of_the_model_functions(terrain, full)
         assert out["x_ddot"] == w.dcx * acc[0] + w.ddcx * du * du
         assert out["z_ddot"] == w.dcz * acc[0] + w.ddcz * du * du
     assert out["x"] > 3.0                       # the wheel has crossed the bump's place
+
+
+def _in_fresh_python(code: str):
+    import json
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_the_plant_loads_its_compiled_equations_without_scipy_linalg():
+    """numba's BLAS probe (an import of scipy.linalg) is answered "none" while the equations
+    load, and scipy imports normally afterwards: the plant's start-up pays neither."""
+    loaded_then, blas_then, inv_works = _in_fresh_python(
+        "import json, sys\n"
+        "from dicycle_plant import equations\n"
+        "equations.warm()\n"
+        "loaded = 'scipy.linalg' in sys.modules\n"
+        "blas = 'scipy.linalg.cython_blas' in sys.modules\n"
+        "import numpy as np, scipy.linalg\n"
+        "ok = bool(np.allclose(scipy.linalg.inv(np.eye(2) * 2.0), np.eye(2) / 2.0))\n"
+        "print(json.dumps([loaded, blas, ok]))")
+    assert (loaded_then, blas_then, inv_works) == (False, False, True)
+
+
+def test_a_process_that_has_scipys_blas_keeps_it():
+    """Where scipy.linalg came first, the probe runs as numba wrote it (BLAS found)."""
+    assert _in_fresh_python(
+        "import json, scipy.linalg\n"
+        "from dicycle_plant import equations\n"
+        "import numba.np.arraymath as am\n"
+        "equations.warm()\n"
+        "print(json.dumps(am._HAVE_BLAS))") is True

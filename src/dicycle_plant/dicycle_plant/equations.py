@@ -20,9 +20,31 @@ h = sum(m J^T Jdot q_dot + I j^T jdot q_dot),  G = sum(m g dz/dq)  (Kane's form)
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 from numba import njit
+
+
+def _import_numba_arraymath_without_blas_probe() -> None:
+    """numba.np.arraymath, which the first load of any compiled function imports, probes for
+    BLAS by importing scipy.linalg: 0.26 s of each plant's start-up, numpy's f2py included.
+    These equations call no BLAS (solve() is their own), so while nothing has imported scipy's
+    BLAS yet, the probe is answered "none" at once. numba then compiles np.dot-based
+    reductions such as np.cov with its own loop in this process; scipy imports normally
+    afterwards."""
+    name = "scipy.linalg.cython_blas"
+    if name in sys.modules or "numba.np.arraymath" in sys.modules:
+        return
+    sys.modules[name] = None            # an import of it fails at once, without importing scipy
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        if name in sys.modules and sys.modules[name] is None:
+            del sys.modules[name]
+
+
+_import_numba_arraymath_without_blas_probe()
 
 FULL_PARAMETERS = ("wheel_radius", "wheel_mass", "wheel_inertia", "frame_mass", "frame_com_height",
                    "frame_com_angle", "frame_inertia", "seat_height", "seat_angle", "rider_mass",
