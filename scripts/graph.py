@@ -211,7 +211,7 @@ def effective_parameters(path: str, args, nodes) -> dict:
         if name in names:
             doc[name]["ros__parameters"].setdefault("command_token", token)
     if "plant" in names:
-        plant.setdefault("start_subscribers", sum(spec.reads_state for spec in nodes))
+        plant.setdefault("start_subscribers", sum(reads_state(spec, doc) for spec in nodes))
         if "rider_profile" in names:       # a deterministic external rider in lockstep, declared
             plant.setdefault("wait_for_rider", True)
         declared = (["profile:*", "csv:*"] if "rider_profile" in names else []) + \
@@ -233,9 +233,24 @@ def effective_parameters(path: str, args, nodes) -> dict:
     return doc
 
 
+def subscribes(spec: NodeSpec, doc: dict) -> tuple:
+    """The recorded topics this node of the run reads: the analysis node's by its `source`, so the
+    run starts only once it is matched (else it may miss the run's start, or a short run whole)."""
+    if spec.name == "analysis":
+        from dicycle_analysis.sources import SOURCES
+        source = {**node_defaults(spec), **doc[spec.name]["ros__parameters"]}.get("source")
+        return ("/" + SOURCES[source][0],) if source in SOURCES else ()
+    return spec.subscribes
+
+
+def reads_state(spec: NodeSpec, doc: dict) -> bool:
+    """Whether the plant waits for this node's state reader before t = 0."""
+    return spec.reads_state or "/state" in subscribes(spec, doc)
+
+
 def readers_of(topic: str, nodes, doc) -> int:
     """How many nodes of the run read this topic (the recorder: every topic it records)."""
-    count = sum(topic in spec.subscribes for spec in nodes)
+    count = sum(topic in subscribes(spec, doc) for spec in nodes)
     if any(spec.name == "recorder" for spec in nodes):
         from dicycle_analysis.bags import DICYCLE_TOPICS
         wanted = [t.strip() for t in doc["recorder"]["ros__parameters"].get("topics", "").split(",") if t.strip()]

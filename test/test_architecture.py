@@ -23,7 +23,7 @@ PURE = {
     "dicycle_controller": ("law", "supervisor", "controller", "scripted", "profiles", "controller_config",
                            "ground_truth_run", "messages"),
     "dicycle_analysis": ("bags", "spectrum", "resonance", "closed_loop", "pipeline", "report", "figures", "cdr",
-                         "imu_kalman", "log_convert", "msgdefs"),
+                         "imu_kalman", "log_convert", "msgdefs", "sources"),
     "dicycle_cli": ("messages",),                    # graph_verbs.py, bag_verbs.py, main.py: the command (ROS)
     "dicycle_batch": ("engine", "sweep"),            # bag.py: rclpy serialisation (ROS)
     "dicycle_foxglove": ("client_input", "layout"),

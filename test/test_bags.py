@@ -45,6 +45,21 @@ def recorded(tmp_path_factory):
     return run, bag
 
 
+@pytest.mark.parametrize("source, node, key, before, after", [
+    ("tilt", "estimator", "wait_readers", "tilt:1", "tilt:2"),
+    ("imu", "frame_imu", "wait_readers", "imu/data_raw:1,wheel_encoder:2", "imu/data_raw:2,wheel_encoder:2"),
+    ("state", "plant", "start_subscribers", 2, 3),
+])
+def test_a_run_with_the_live_analysis_waits_for_its_reader(source, node, key, before, after):
+    """The analysis node is a reader of its source like any other: the writer's start gate
+    counts it, so it sees the run from t = 0. Before, nothing waited for it: in one CI run the
+    3 s lockstep recording above (0.7 s of wall time) held no swing frequency at all."""
+    import graph
+    assert graph.document([])[node]["ros__parameters"][key] == before
+    doc = graph.document(["--with", "analysis", "-p", f"analysis.source:={source}"])
+    assert doc[node]["ros__parameters"][key] == after
+
+
 def stamps_by_topic(bag):
     out = {}
     for m in read_messages(bag):

@@ -29,6 +29,7 @@ from dicycle_estimator.tracker import AxisMap
 
 from .closed_loop import LoopError, loop_margins
 from .pipeline import SIGNALS, ImuTilt, SwingAnalyzer, margins_for, rate_at_zero_crossings, tilt_sample
+from .sources import SOURCES
 from .spectrum import SpectrumError
 
 PARAMETERS = {
@@ -61,9 +62,8 @@ def imu_axes(forward: str, up: str):
         raise ParameterError(f"forward_axis/up_axis: {err}") from err
 
 
-MSGTYPES = {"tilt": ("tilt", TiltEstimate, "dicycle_msgs/msg/TiltEstimate"),
-            "state": ("state", PlantState, "dicycle_msgs/msg/PlantState"),
-            "imu": ("imu/data_raw", Imu, "sensor_msgs/msg/Imu")}
+MESSAGE_CLASSES = {"tilt": TiltEstimate, "state": PlantState, "imu": Imu}
+MSGTYPES = {source: (topic, MESSAGE_CLASSES[source], msgtype) for source, (topic, msgtype) in SOURCES.items()}
 
 
 class AnalysisNode(Node):
