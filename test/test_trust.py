@@ -224,7 +224,10 @@ def test_a_foreign_nan_at_the_current_stamp_loses_to_the_controller_in_lockstep(
     assert code == 0, out
     node = ForeignCommander(math.nan, "intruder_nan")
     try:
-        proc = graph(tmp_path / "attacked", "--duration", "3", "--seed", "5")
+        # the plant starts once the intruder's state reader is matched too (2 IMUs + 1), so the
+        # intruder answers every period: the graph alone starts in about 1.1 s, and once before
+        # the intruder had matched (127 of 301 periods answered)
+        proc = graph(tmp_path / "attacked", "--duration", "3", "--seed", "5", "-p", "plant.start_subscribers:=3")
         assert spin_until(node, lambda: proc.poll() is not None, timeout=120)
         code, out = finish(proc, 10)
     finally:
