@@ -8,6 +8,12 @@ controller). For each it prints the plant's deadline account: periods on their o
 (the torque came after its tick) and missed (none came), and the on-time latency state publish ->
 torque arrival, median / p99 / max. Goals: 0 periods without their own torque idle; <= 0.5 %
 with two busy loops and the priority option; p99 <= 3 ms idle. Not a test: the machine is shared.
+
+The baseline, under each load in the same run: what this machine lets any thread do. One
+process at SCHED_FIFO 50 (where permitted) sleeps 1 ms again and again for --probe-duration
+s, and the gaps between its wake-ups longer than a control period (10 ms) are time in which no
+guest thread could have run; beside it the steal time of /proc/stat (CPU time the host gave to
+others), also for every realtime run. A loop cannot keep more periods than that.
 """
 from __future__ import annotations
 
@@ -25,15 +31,67 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 BUSY = "while True:\n    pass\n"
 
 
+PERIOD = 0.01       # the default control period [s]
+PROBE = """
+import json, os, sys, time
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+    policy = "SCHED_FIFO 50"
+except PermissionError:
+    policy = "normal priority (SCHED_FIFO not permitted)"
+seconds, period = float(sys.argv[1]), float(sys.argv[2])
+gaps, last = [], time.monotonic()
+end = last + seconds
+while last < end:
+    time.sleep(0.001)
+    now = time.monotonic()
+    gaps.append(now - last)
+    last = now
+long = [g for g in gaps if g > period]
+print(json.dumps({"policy": policy, "wakes": len(gaps), "long_gaps": len(long), "long_s": sum(long),
+                  "max_ms": 1e3 * max(gaps), "seconds": seconds}))
+"""
+
+
+def cpu_times() -> tuple:
+    """(steal, total) of /proc/stat's first line, in clock ticks."""
+    with open("/proc/stat", encoding="ascii") as fh:
+        fields = [int(v) for v in fh.readline().split()[1:9]]
+    return fields[7], sum(fields)
+
+
+def steal_percent(before: tuple, after: tuple) -> float:
+    return 100.0 * (after[0] - before[0]) / max(1, after[1] - before[1])
+
+
+def host_probe(seconds: float) -> dict:
+    """The 1 ms SCHED_FIFO sleeper (module docstring) in a process of its own, with steal time."""
+    before = cpu_times()
+    out = subprocess.run([sys.executable, "-c", PROBE, str(seconds), str(PERIOD)], capture_output=True, text=True,
+                         timeout=seconds + 60, check=True)
+    result = json.loads(out.stdout)
+    result["steal_percent"] = steal_percent(before, cpu_times())
+    return result
+
+
+def probe_row(label: str, r: dict) -> str:
+    return (f"{label:<34} a lone 1 ms sleeper ({r['policy']}): {r['long_gaps']} gaps > {PERIOD * 1e3:g} ms in "
+            f"{r['seconds']:g} s, {100.0 * r['long_s'] / r['seconds']:.2f} % of the time, longest {r['max_ms']:.1f} ms; "
+            f"steal {r['steal_percent']:.2f} % of the CPU time")
+
+
 def realtime_run(run_dir: str, duration: float, priority: bool) -> dict:
     cmd = [sys.executable, os.path.join(HERE, "graph.py"), "--mode", "realtime", "--duration", str(duration),
            "--run-dir", run_dir] + (["--realtime-priority"] if priority else [])
+    before = cpu_times()
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=duration * 3 + 120)
+    steal = steal_percent(before, cpu_times())
     with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
         summary = json.load(fh)
     plant = summary.get("plant") or {}
     said = [ln for ln in out.stdout.splitlines() if "realtime priority:" in ln]
-    return {"verdict": summary.get("verdict"), "deadlines": plant.get("deadlines"), "priority_said": said}
+    return {"verdict": summary.get("verdict"), "deadlines": plant.get("deadlines"), "priority_said": said,
+            "steal_percent": steal}
 
 
 def row(label: str, r: dict) -> str:
@@ -45,19 +103,25 @@ def row(label: str, r: dict) -> str:
     figures = (f"median {lat['median_ms']:.2f}  p99 {lat['p99_ms']:.2f}  max {lat['max_ms']:.2f} ms"
                if lat["median_ms"] is not None else "none on time")
     return (f"{label:<34} {d['on_time']:>5} of {d['periods']:>5} on own torque, {d['late']:>4} late, "
-            f"{d['missed']:>4} missed ({100.0 * without / d['periods']:.2f} % without); latency {figures}")
+            f"{d['missed']:>4} missed ({100.0 * without / d['periods']:.2f} % without); latency {figures}; "
+            f"steal {r['steal_percent']:.2f} %")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=60.0, help="simulated (= wall) time of each run [s]")
+    ap.add_argument("--probe-duration", type=float, default=30.0,
+                    help="the baseline's 1 ms sleeper under each load [s]; 0 skips it")
     args = ap.parse_args()
-    results = {}
+    results, probes = {}, {}
     started, runs = time.monotonic(), 4
     with tempfile.TemporaryDirectory() as tmp:
         for load in ("idle", "two busy loops"):
             hogs = [subprocess.Popen([sys.executable, "-c", BUSY]) for _ in range(2)] if load != "idle" else []
             try:
+                if args.probe_duration > 0:
+                    probes[load] = host_probe(args.probe_duration)
+                    print(probe_row(f"{load}, baseline", probes[load]), flush=True)
                 for priority in (False, True):
                     label = f"{load}, {'SCHED_FIFO 50 + mlock' if priority else 'normal priority'}"
                     done = len(results)
@@ -83,6 +147,11 @@ def main() -> int:
               f"({'met' if idle_without == 0 else 'not met'}); two busy loops with priority <= 0.5 %: "
               f"{loaded_share:.2f} % ({'met' if loaded_share <= 0.5 else 'not met'}); idle p99 <= 3 ms: "
               f"{p99:.2f} ms ({'met' if p99 is not None and p99 <= 3.0 else 'not met'})")
+    if "two busy loops" in probes and loaded:
+        lost = 100.0 * probes["two busy loops"]["long_s"] / probes["two busy loops"]["seconds"]
+        print(f"baseline, two busy loops: the lone SCHED_FIFO sleeper lost {lost:.2f} % of the time to gaps longer "
+              f"than a period; the loop with priority went without its own torque in {loaded_share:.2f} % of "
+              "the periods")
     return 0
 
 
