@@ -18,3 +18,13 @@ from domains import pick  # noqa: E402
 
 os.environ["ROS_DOMAIN_ID"] = str(pick())
 SHARED = os.path.join(os.path.dirname(ROOT), "shared")
+
+
+def fresh_python_json(code: str, cwd=None):
+    """What `code`, run in a new interpreter with this suite's environment, printed last as
+    JSON (what a fresh process imports, or a run free of the test process's state)."""
+    import json
+    import subprocess
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True,
+                         cwd=cwd)
+    return json.loads(out.stdout.strip().splitlines()[-1])

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import ast
 import importlib
-import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, fresh_python_json
 
 SRC = Path(ROOT, "src")
 PURE = {
@@ -59,8 +56,7 @@ def test_pure_modules_load_no_rclpy(package):
             f"for m in {PURE[package]!r}:\n"
             f"    importlib.import_module('{package}.' + m)\n"
             f"print(json.dumps(sorted(k for k in sys.modules if k == 'rclpy' or k.startswith('rclpy.'))))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
-    assert json.loads(out.stdout) == []
+    assert fresh_python_json(code) == []
 
 
 @pytest.mark.parametrize("module", [f"{p}.{m}" for p, ms in NODES.items() for m in ms])
@@ -123,6 +119,4 @@ def test_a_batch_run_without_a_bag_loads_no_rclpy():
             "doc.pop('recorder', None)\n"
             "verdict = run(doc)['verdict']\n"
             "print(json.dumps([verdict, sorted(k for k in sys.modules if k.split('.')[0] == 'rclpy')]))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True,
-                         cwd=ROOT)
-    assert json.loads(out.stdout) == ["balanced", []]
+    assert fresh_python_json(code, cwd=ROOT) == ["balanced", []]

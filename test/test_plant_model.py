@@ -6,6 +6,7 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.linalg import expm
 
+from conftest import fresh_python_json
 from dicycle_plant.linear import state_space
 from dicycle_plant.model import (FullModelParams, SimplifiedModelParams, energy, full_dynamics,
                                  locked_rider_accelerations, simplified_accelerations,
@@ -191,18 +192,10 @@ def test_the_compiled_outputs_are_the_bits_of_the_model_functions(terrain, full)
     assert out["x"] > 3.0                       # the wheel has crossed the bump's place
 
 
-def _in_fresh_python(code: str):
-    import json
-    import subprocess
-    import sys
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
-
-
 def test_the_plant_loads_its_compiled_equations_without_scipy_linalg():
     """numba's BLAS probe (an import of scipy.linalg) is answered "none" while the equations
     load, and scipy imports normally afterwards: the plant's start-up pays neither."""
-    loaded_then, blas_then, inv_works = _in_fresh_python(
+    loaded_then, blas_then, inv_works = fresh_python_json(
         "import json, sys\n"
         "from dicycle_plant import equations\n"
         "equations.warm()\n"
@@ -216,7 +209,7 @@ def test_the_plant_loads_its_compiled_equations_without_scipy_linalg():
 
 def test_a_process_that_has_scipys_blas_keeps_it():
     """Where scipy.linalg came first, the probe runs as numba wrote it (BLAS found)."""
-    assert _in_fresh_python(
+    assert fresh_python_json(
         "import json, scipy.linalg\n"
         "from dicycle_plant import equations\n"
         "import numba.np.arraymath as am\n"

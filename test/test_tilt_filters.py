@@ -434,9 +434,7 @@ def test_the_lean_kalman_filter_is_filterpys_bit_for_bit(dim_x):
 def test_the_estimator_starts_without_scipy():
     """The estimator's filter, tracker and mount quaternion load neither scipy nor filterpy's
     package (0.6 s of each start-up)."""
-    import json
-    import subprocess
-    import sys
+    from conftest import fresh_python_json
     code = ("import json, sys\n"
             "from dicycle_estimator.config import ESTIMATOR_PARAMETERS, SENSOR_PARAMETERS, EstimatorConfig\n"
             "from dicycle_estimator.defaults import node_defaults\n"
@@ -448,5 +446,4 @@ def test_the_estimator_starts_without_scipy():
             "cfg.axes.quaternion()\n"
             "print(json.dumps([type(tracker.filter).__name__,\n"
             "                  sorted(k for k in sys.modules if k.split('.')[0] in ('scipy', 'filterpy'))]))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
-    assert json.loads(out.stdout) == ["TiltKalman", []]
+    assert fresh_python_json(code) == ["TiltKalman", []]
