@@ -56,7 +56,10 @@ def busy_domains(candidates, probe_s: float | None = None, first: bool = False) 
                 names = [n for n in node.get_node_names() if n != "dicycle_domain_probe"]
                 if names:
                     seen[d] = names
-            time.sleep(0.05)      # the poll of a bounded listen: absence is seen only when it ends
+            # the poll of a bounded listen: the loop ends as soon as every probe has seen a node,
+            # but absence is known only at the deadline. rclpy has no graph-change event to wait
+            # on (its own Node.wait_for_node polls every 0.1 s; ros2/rclpy#929)
+            time.sleep(min(0.05, max(0.0, deadline - time.monotonic())))
         return seen
     finally:
         for _d, ctx, node in probes:

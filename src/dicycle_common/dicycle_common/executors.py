@@ -7,8 +7,9 @@ the nodes' own work. ``LeanExecutor`` keeps that executor's API and semantics fo
 dicycle nodes use (subscriptions, timers, services, guard conditions, QoS event handlers,
 plain callbacks on one thread) and does the same rcl wait with a reused wait set, taking and
 calling every ready entity directly, and waiting on services and QoS events (parameter
-requests, warnings such as an incompatible QoS) every SLOW_POLL_PERIOD instead of on every wait. Anything it does not handle itself (a coroutine callback,
-a task or future, a service client, another kind of waitable) goes to the stock
+requests, warnings such as an incompatible QoS) every SLOW_POLL_PERIOD instead of on every
+wait (the schedule is pure: slow_poll.py). Anything it does not handle itself (a coroutine
+callback, a task or future, a service client, another kind of waitable) goes to the stock
 implementation, so it is never less capable than SingleThreadedExecutor. Measured with
 scripts/bench_graph.sh: a ring of 4 echo processes 754 -> 1161 round trips/s, the closed loop
 270 -> 458 periods/s (docs/performance.md).
