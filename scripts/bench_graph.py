@@ -15,13 +15,16 @@ on the same executor.
     process per run (--fresh), in the same run, and whether both gave the same runs
     (--protocol-subjects shrinks it, '' skips it);
 (f) scripts/bench_realtime.py: 60 s realtime idle and under two busy loops, with and without
-    --realtime-priority (--realtime-duration 0 skips it).
+    --realtime-priority (--realtime-duration 0 skips it);
+(g) scripts/bench_hollow.py between the LeanExecutor's runs: the graph's topology with nodes that
+    only take and publish, the CPU per period that the loop's DDS and rclpy cost alone.
 
 Prints both loop rates, their ratio and the real-time factor. Not a test: numbers depend on load.
 """
 from __future__ import annotations
 
 import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
+import bench_hollow
 
 import argparse
 import json
@@ -244,11 +247,17 @@ def main() -> int:
     parser.add_argument("--protocol-subjects", default="ABCDEFG",
                         help="subjects of the protocol timed warm and fresh (15 runs each); '' skips it")
     parser.add_argument("--only-protocol", action="store_true", help="just the protocol's wall times")
+    parser.add_argument("--executors", default="lean,single",
+                        help="comma-separated executors of (a) and (b): lean (the graph's), single (rclpy's)")
     parser.add_argument("--realtime-duration", type=float, default=60.0,
                         help="each of scripts/bench_realtime.py's four realtime runs [s]; 0 skips them")
     args = parser.parse_args()
     if args.echo is not None:
         return echo(args.echo, args.seconds)
+    executors = [e for e in args.executors.split(",") if e]
+    unknown = sorted(set(executors) - {"lean", "single"})
+    if unknown or not executors:
+        parser.error(f"--executors: expected lean and/or single, got {args.executors!r}")
 
     rows = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -260,13 +269,16 @@ def main() -> int:
         if args.only_start_up:
             print_start_up(timelines)
             return 0
-        for executor in ("lean", "single"):
+        hollow = []
+        for executor in executors:
             runs = []
             for r in range(args.repeat):         # ring and loop alternate: load hits both alike
                 ring, hop_cpu = ring_rate(args.seconds, executor)
                 loop, rtf, cpu = lockstep(args.duration, os.path.join(tmp, f"lockstep-{executor}-{r}"),
                                           executor)
                 runs.append((ring, hop_cpu, loop, rtf, cpu))
+                if executor == "lean":           # (g) between the same runs
+                    hollow.append(bench_hollow.hollow_loop(args.seconds))
             rows[executor] = runs
         graph_run("realtime", min(args.duration, 10.0), os.path.join(tmp, "realtime"), "lean")
         # the plant's deadline account (docs/verdicts.md): time runs once the loop answered t = 0
@@ -285,7 +297,7 @@ def main() -> int:
         ratios = [r[2] / r[0] for r in runs]
         print(f"{name:<30} {ring:>15.1f} {loop:>12.1f} {loop / ring:>6.3f} "
               f"{f'({min(ratios):.3f}-{max(ratios):.3f})':>12} {rtf:>10.2f}")
-    print("goal: ratio >= 0.8 (closed loop: plant -> frame IMU -> estimator -> controller -> plant in "
+    print("no goal for the ratio since issue 15 (closed loop: plant -> frame IMU -> estimator -> controller -> plant in "
           "lockstep at 100 Hz, steady rate after period 1; real-time factor since t = 0)")
     print("CPU time [ms], all threads of each process (DDS's included), per hop of one ring process "
           "and per period of each graph node (medians), 2 cores:")
@@ -296,11 +308,18 @@ def main() -> int:
         nodes = "  ".join(f"{n} {c:.3f}" for n, c in cpu.items())
         print(f"  {executor:<7} ring hop {hop_cpu:.3f} | loop: {nodes}  total {total:.3f} "
               f"(>= {total / 2:.3f} ms per period on 2 cores)")
-    print_start_up(timelines)
+    if hollow:
+        bench_hollow.print_runs(hollow)
+        work = statistics.median(sum(r[4].values()) for r in rows["lean"]) - statistics.median(
+            sum(h[1].values()) for h in hollow)
+        print(f"  the loop's own work (lean loop total - hollow total): {work:.3f} ms per period; goal: loop total "
+              "<= 1.6 ms per period")
+    if timelines:
+        print_start_up(timelines)
     lat = deadlines["latency"]
     print(f"realtime (LeanExecutor): {deadlines['on_time']} of {deadlines['periods']} periods on their own torque, "
           f"{deadlines['late']} late, {deadlines['missed']} missed; state -> torque latency of the on-time ones: "
-          f"median {lat['median_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms, max {lat['max_ms']:.3f} ms (goal p99 <= 2 ms)")
+          f"median {lat['median_ms']:.3f} ms, p99 {lat['p99_ms']:.3f} ms, max {lat['max_ms']:.3f} ms (goal p99 <= 3 ms idle)")
     if walls:
         print_protocol(walls, args.protocol_subjects)
     if args.realtime_duration > 0:     # (f): its own script, which prints its table as it goes

@@ -1,0 +1,243 @@
+#!/usr/bin/env python3
+"""The hollow loop: the graph's topology without its work, the floor of CPU per period.
+
+Five processes take and publish what the lockstep graph's five nodes take and publish each
+period: the same topics, message types, QoS, readers, extra subscriptions and 10 ms pairing
+timers, and messages of the same shape (built once by the nodes' own builders). They compute
+nothing: the plant answers a torque with the next state, the frame IMU a state with its encoder
+sample and Imu, the rider IMU takes the state and publishes nothing (no reader, as in the graph),
+the estimator answers a paired Imu and encoder sample with a tilt, the controller a paired tilt
+and encoder sample with a torque. What each process spends per period is DDS and rclpy
+(wait, take with its message conversion, publish): the least CPU the graph can take per
+period whatever its own Python work costs (issue 15, point 4).
+
+Prints periods/s and CPU ms per period of each process (all its threads, DDS's included).
+Not a test: numbers depend on load. scripts/bench_graph.py runs it as its part (g).
+"""
+from __future__ import annotations
+
+import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
+
+import argparse
+import re
+import signal
+import subprocess
+import sys
+import time
+
+ROLES = ("plant", "frame_imu", "rider_imu", "estimator", "controller")
+WARM_UP = 200          # periods before the measurement starts
+
+
+class Meter:
+    """CPU [s] of this process (all threads) between the warm-up period and the last one seen."""
+
+    def __init__(self):
+        self.first = self.last = None
+
+    def saw(self, step: int):
+        if step == WARM_UP:
+            self.first = (step, time.process_time())
+        elif self.first is not None and step > self.first[0]:
+            self.last = (step, time.process_time())
+
+    def report(self, role: str) -> str:
+        if self.first is None or self.last is None:
+            return f"HOLLOW {role} NONE"
+        periods = self.last[0] - self.first[0]
+        return f"HOLLOW {role} CPU_MS {(self.last[1] - self.first[1]) / periods * 1e3:.4f} PERIODS {periods}"
+
+
+def role_main(role: str, seconds: float) -> int:
+    import rclpy
+    from builtin_interfaces.msg import Time
+    from diagnostic_msgs.msg import DiagnosticArray
+    from dicycle_common.executors import make_executor
+    from dicycle_common.qos import reliable_input, reliable_output
+    from dicycle_controller.messages import torque_message
+    from dicycle_estimator.messages import encoder_message, raw_imu_message
+    from dicycle_msgs.msg import ControllerStatus, PlantState, RiderTorque, TiltEstimate, WheelTorque
+    from rclpy.node import Node
+    from rclpy.qos import qos_profile_sensor_data
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu, JointState
+    from std_msgs.msg import Bool, UInt8
+    from types import SimpleNamespace
+
+    rclpy.init()
+    node = Node(role)
+    meter = Meter()
+    out, inp = reliable_output(), reliable_input()
+    stamp = Time()
+    imu_msg = raw_imu_message(stamp, role, (0.1, 0.2, 9.8), 0.01, 1e-3, 1e-4)
+    enc_msg = encoder_message(stamp, 0.5, 0.1)
+
+    def stamped(msg, step):
+        msg.header.stamp = Time(sec=step)
+        return msg
+
+    if role == "plant":
+        state_pub = node.create_publisher(PlantState, "state", out)
+        clock_pub = node.create_publisher(Clock, "/clock", out)
+        node.create_publisher(DiagnosticArray, "diagnostics", 10)
+        state = PlantState(model="full", step=0)
+        run = {"seq": 0, "t0": None, "done": False}
+
+        def publish(step):
+            state.step = step
+            state.header.stamp = Time(sec=step)
+            state_pub.publish(state)
+            clock_pub.publish(Clock(clock=state.header.stamp))
+
+        def on_torque(msg):
+            if msg.header.stamp.sec != run["seq"] or run["done"]:
+                return
+            meter.saw(run["seq"])
+            if run["seq"] == WARM_UP:
+                run["t0"] = time.monotonic()
+            elif run["t0"] is not None and time.monotonic() - run["t0"] >= seconds:
+                run["done"] = True
+                rate = (run["seq"] - WARM_UP) / (time.monotonic() - run["t0"])
+                print(f"HOLLOW_RATE {rate:.1f}", flush=True)
+                return
+            run["seq"] += 1
+            publish(run["seq"])
+
+        node.create_subscription(WheelTorque, "wheel_torque", on_torque, inp)
+        node.create_subscription(RiderTorque, "rider_torque", lambda msg: None, inp)
+    elif role in ("frame_imu", "rider_imu"):
+        prefix = "" if role == "frame_imu" else "rider/"
+        imu_pub = node.create_publisher(Imu, prefix + "imu/data_raw", out)
+        enc_pub = node.create_publisher(JointState, prefix + "wheel_encoder", out)
+
+        def on_state(msg):
+            meter.saw(msg.step)
+            if enc_pub.get_subscription_count():
+                enc_pub.publish(stamped(enc_msg, msg.step))
+            if imu_pub.get_subscription_count():
+                imu_pub.publish(stamped(imu_msg, msg.step))
+
+        node.create_subscription(PlantState, "state", on_state, inp)
+    elif role == "estimator":
+        tilt_pub = node.create_publisher(TiltEstimate, "tilt", out)
+        node.create_publisher(Imu, "imu/data", out)
+        tilt = TiltEstimate(state_names=["theta", "gyro_bias"], covariance=[1e-4, 0.0, 0.0, 1e-6],
+                            filter_name="kalman")
+        pending = {}
+
+        def on_side(kind):
+            def callback(msg):
+                step = msg.header.stamp.sec
+                if pending.setdefault(step, set()).add(kind) or len(pending[step]) < 2:
+                    return
+                del pending[step]
+                meter.saw(step)
+                tilt_pub.publish(stamped(tilt, step))
+            return callback
+
+        node.create_subscription(Imu, "imu/data_raw", on_side("imu"), qos_profile_sensor_data)
+        node.create_subscription(JointState, "wheel_encoder", on_side("encoder"), inp)
+        node.create_timer(0.01, lambda: None)
+    else:
+        torque_pub = node.create_publisher(WheelTorque, "wheel_torque", out)
+        node.create_publisher(ControllerStatus, "controller_status", out)
+        cmd = SimpleNamespace(torque=0.0, current=0.0, state=2)
+        tilt_in = TiltEstimate()
+        pending = {}
+
+        def on_side(kind):
+            def callback(msg):
+                step = msg.header.stamp.sec
+                if pending.setdefault(step, set()).add(kind) or len(pending[step]) < 2:
+                    return
+                del pending[step]
+                meter.saw(step)
+                torque_pub.publish(torque_message(stamped(tilt_in, step).header, cmd, 12345))
+            return callback
+
+        node.create_subscription(TiltEstimate, "tilt", on_side("tilt"), inp)
+        node.create_subscription(JointState, "wheel_encoder", on_side("encoder"), inp)
+        node.create_subscription(Bool, "mat_pressed", lambda msg: None, inp)
+        node.create_subscription(UInt8, "mat_load", lambda msg: None, inp)
+        node.create_subscription(RiderTorque, "rider_torque", lambda msg: None, inp)
+        node.create_timer(0.01, lambda: None)
+
+    executor = make_executor()
+    executor.add_node(node)
+    try:
+        if role == "plant":
+            deadline = time.monotonic() + 60.0
+            while time.monotonic() < deadline and not (
+                    state_pub.get_subscription_count() >= 2
+                    and node.count_publishers("wheel_torque") >= 1
+                    and node.count_subscribers("tilt") >= 1 and node.count_subscribers("imu/data_raw") >= 1
+                    and node.count_subscribers("wheel_encoder") >= 2):
+                executor.spin_once(timeout_sec=0.05)
+            last_probe = 0.0
+            while run["seq"] == 0 and time.monotonic() < deadline:     # until the loop answers step 0
+                if time.monotonic() - last_probe > 0.5:
+                    publish(0)
+                    last_probe = time.monotonic()
+                executor.spin_once(timeout_sec=0.05)
+            while not run["done"] and time.monotonic() < deadline + seconds + 60.0:
+                executor.spin_once(timeout_sec=0.05)
+        else:
+            executor.spin()
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    print(meter.report(role), flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def hollow_loop(seconds: float) -> tuple:
+    """(periods/s, {role: CPU ms per period}) of one hollow-loop run of `seconds` s wall."""
+    procs = {role: subprocess.Popen([sys.executable, __file__, "--role", role, "--seconds", str(seconds)],
+                                    stdout=subprocess.PIPE, text=True) for role in ROLES}
+    outputs = {"plant": procs["plant"].communicate(timeout=seconds + 150)[0]}
+    for role, proc in procs.items():
+        if role == "plant":
+            continue
+        proc.send_signal(signal.SIGINT)
+        try:
+            outputs[role] = proc.communicate(timeout=10)[0]
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            outputs[role] = proc.communicate(timeout=10)[0]
+    rate = re.search(r"HOLLOW_RATE ([\d.]+)", outputs["plant"])
+    cpu = {}
+    for role, text in outputs.items():
+        match = re.search(rf"HOLLOW {role} CPU_MS ([\d.]+)", text)
+        cpu[role] = float(match.group(1)) if match else float("nan")
+    if rate is None:
+        raise RuntimeError(f"the hollow loop gave no rate: {outputs['plant']!r}")
+    return float(rate.group(1)), cpu
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--role", choices=ROLES, help=argparse.SUPPRESS)
+    parser.add_argument("--seconds", type=float, default=10.0, help="measuring time after the warm-up [s wall]")
+    parser.add_argument("--repeat", type=int, default=3, help="runs (medians printed)")
+    args = parser.parse_args()
+    if args.role:
+        return role_main(args.role, args.seconds)
+    runs = [hollow_loop(args.seconds) for _ in range(args.repeat)]
+    print_runs(runs)
+    return 0
+
+
+def print_runs(runs: list) -> None:
+    import statistics
+    rate = statistics.median(r[0] for r in runs)
+    cpu = {role: statistics.median(r[1][role] for r in runs) for role in ROLES}
+    totals = [sum(r[1].values()) for r in runs]
+    print(f"hollow loop (the graph's topics, types, QoS and readers; no work), medians of {len(runs)}: "
+          f"{rate:.1f} periods/s")
+    print("  CPU [ms] per period: " + "  ".join(f"{role} {c:.3f}" for role, c in cpu.items())
+          + f"  total {statistics.median(totals):.3f} (runs {min(totals):.3f}-{max(totals):.3f})")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
