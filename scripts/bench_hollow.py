@@ -87,7 +87,8 @@ def role_main(role: str, seconds: float) -> int:
             state.step = step
             state.header.stamp = Time(sec=step)
             state_pub.publish(state)
-            clock_pub.publish(Clock(clock=state.header.stamp))
+            if clock_pub.get_subscription_count():
+                clock_pub.publish(Clock(clock=state.header.stamp))
 
         def on_torque(msg):
             if msg.header.stamp.sec != run["seq"] or run["done"]:

@@ -41,7 +41,7 @@ class BagOut:
             orientation=estimator_messages.orientation_message,
             tilt=partial(estimator_messages.tilt_message, types=types),
             encoder=partial(estimator_messages.encoder_message, types=types),
-            raw_imu=partial(estimator_messages.raw_imu_message, types=types),
+            raw_imu=partial(estimator_messages.imu_message_builder, types=types),
             state=partial(plant_messages.state_message, types=types),
             rider=light["RiderTorque"], clock=light["Clock"], header=light["Header"])
         self.serialize = serialize
@@ -62,6 +62,7 @@ class BagOut:
         self.token = g.controller.cfg.command_token
         self.frame_id = g.frame.cfg.frame_id
         self._stamp = None
+        self._imu_builders = {}
 
     def _write(self, topic, msg):
         if topic in self.topics:
@@ -79,7 +80,10 @@ class BagOut:
     def imu(self, stamp_ns, topic, sensor: Sensor, sample):
         b = self.build
         accel, gyro, angle, speed = sample
-        msg = b.raw_imu(self._stamp, sensor.cfg.frame_id, accel, gyro[1], sensor.accel_var, sensor.rate_var)
+        build_imu = self._imu_builders.get(topic)
+        if build_imu is None:               # the sensor's frame_id and covariances, once
+            build_imu = self._imu_builders[topic] = b.raw_imu(sensor.cfg.frame_id, sensor.accel_var, sensor.rate_var)
+        msg = build_imu(self._stamp, accel, gyro[1])
         if topic == "/imu/data_raw" and sensor.cfg.publish_encoder:
             self._write("/wheel_encoder", b.encoder(self._stamp, angle, speed))
         self._write(topic, msg)

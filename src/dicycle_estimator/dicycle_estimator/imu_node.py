@@ -24,7 +24,7 @@ from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 from .config import IMU_PARAMETERS, SENSOR_PARAMETERS, ImuNodeConfig
 from .defaults import node_defaults
 from .imu import SensorHead
-from .messages import encoder_message, raw_imu_message
+from .messages import encoder_message, imu_message_builder
 from .sensors import SensorError
 
 class ImuNode(Node):
@@ -45,8 +45,8 @@ class ImuNode(Node):
         # subscribes to state (the plant's start gate counts it) once its outputs have their readers
         self.gate = OutputGate(self, self.cfg.wait_readers, {"imu/data_raw": self.pub, "wheel_encoder": self.enc_pub},
                                lambda: self.create_subscription(PlantState, "state", self._on_state, reliable))
-        self._last_stamp = None
-        self._last_msgs = None
+        self.build_imu = imu_message_builder(self.cfg.frame_id, self.accel_var, self.rate_var)
+        self._last_stamp = self._last_sample = self._last_msgs = None
         self.published = 0
         self.get_logger().info(
             f"imu on the {self.cfg.mount.body} at {self.cfg.mount.distance:g} m, seed {self.cfg.imu.seed}, "
@@ -55,25 +55,32 @@ class ImuNode(Node):
     def _on_state(self, state: PlantState):
         stamp = (state.header.stamp.sec, state.header.stamp.nanosec)
         if stamp == self._last_stamp:
-            self._publish(*self._last_msgs)
+            self._publish()
             return
         try:
             accel, gyro, angle, speed = self.head.sample(state)
         except SensorError as err:
             self.get_logger().warn(f"state at {stamp} not sampled: {err}", throttle_duration_sec=1.0)
             return
-        imu_msg = raw_imu_message(state.header.stamp, self.cfg.frame_id, accel, gyro,
-                                  self.accel_var, self.rate_var)
-        enc_msg = encoder_message(state.header.stamp, angle, speed) if self.enc_pub is not None else None
-        self._last_stamp, self._last_msgs = stamp, (imu_msg, enc_msg)
-        self._publish(imu_msg, enc_msg)
+        self._last_stamp, self._last_sample, self._last_msgs = stamp, (state.header.stamp, accel, gyro, angle,
+                                                                        speed), None
+        self._publish()
 
-    def _publish(self, imu_msg, enc_msg):
-        # every state is sampled (the noise streams stay the same), published only to readers
-        if enc_msg is not None and self.enc_pub.get_subscription_count():
-            self.enc_pub.publish(enc_msg)
+    def _messages(self):
+        """(Imu, JointState or None) of the last sample, built once, when a reader first wants them."""
+        if self._last_msgs is None:
+            stamp, accel, gyro, angle, speed = self._last_sample
+            self._last_msgs = (self.build_imu(stamp, accel, gyro),
+                               encoder_message(stamp, angle, speed) if self.enc_pub is not None else None)
+        return self._last_msgs
+
+    def _publish(self):
+        # every state is sampled (the noise streams stay the same), built and published only for
+        # readers (the rider's Imu has none in the default graph)
+        if self.enc_pub is not None and self.enc_pub.get_subscription_count():
+            self.enc_pub.publish(self._messages()[1])
         if self.pub.get_subscription_count():
-            self.pub.publish(imu_msg)
+            self.pub.publish(self._messages()[0])
             self.published += 1
 
 

@@ -16,18 +16,39 @@ UNMEASURED_RATE_VARIANCE = 1e6   # x and z of a single-axis gyro: reported 0 wit
 ROS_TYPES = SimpleNamespace(Imu=Imu, JointState=JointState, TiltEstimate=TiltEstimate)
 
 
-def raw_imu_message(stamp, frame_id: str, accel, rate: float, accel_var, rate_var, types=ROS_TYPES) -> Imu:
-    msg = types.Imu()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    msg.orientation_covariance[0] = -1.0          # REP-145 / Imu.msg: no orientation estimate
-    msg.linear_acceleration.x, msg.linear_acceleration.y, msg.linear_acceleration.z = (float(a) for a in accel)
-    msg.angular_velocity.y = float(rate)
+def imu_covariances(accel_var, rate_var) -> tuple:
+    """(linear_acceleration_covariance, angular_velocity_covariance) of a raw Imu, row-major lists:
+    the accelerometer's per-axis variances [(m/s^2)^2] (one or three) and the pitch gyro's
+    [(rad/s)^2] on the diagonals, UNMEASURED_RATE_VARIANCE for the gyro axes there are not."""
     vx, vy, vz = np.broadcast_to(np.asarray(accel_var, dtype=float), 3).tolist()
-    msg.linear_acceleration_covariance = [vx, 0.0, 0.0, 0.0, vy, 0.0, 0.0, 0.0, vz]
-    msg.angular_velocity_covariance = [UNMEASURED_RATE_VARIANCE, 0.0, 0.0, 0.0, float(rate_var), 0.0,
-                                       0.0, 0.0, UNMEASURED_RATE_VARIANCE]
-    return msg
+    return ([vx, 0.0, 0.0, 0.0, vy, 0.0, 0.0, 0.0, vz],
+            [UNMEASURED_RATE_VARIANCE, 0.0, 0.0, 0.0, float(rate_var), 0.0, 0.0, 0.0, UNMEASURED_RATE_VARIANCE])
+
+
+NO_ORIENTATION = [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # REP-145 / Imu.msg: no orientation estimate
+
+
+def imu_message_builder(frame_id: str, accel_var, rate_var, types=ROS_TYPES):
+    """build(stamp, accel xyz [m/s^2], pitch rate [rad/s]) -> the raw Imu of one sample, with the
+    sensor's frame_id and covariances (imu_covariances) worked out once."""
+    accel_cov, rate_cov = imu_covariances(accel_var, rate_var)
+    Imu_, Vector3 = types.Imu, type(types.Imu().linear_acceleration)
+
+    def build(stamp, accel, rate: float):
+        ax, ay, az = accel
+        msg = Imu_(orientation_covariance=NO_ORIENTATION, angular_velocity=Vector3(y=float(rate)),
+                   angular_velocity_covariance=rate_cov,
+                   linear_acceleration=Vector3(x=float(ax), y=float(ay), z=float(az)),
+                   linear_acceleration_covariance=accel_cov)
+        msg.header.stamp = stamp
+        msg.header.frame_id = frame_id
+        return msg
+    return build
+
+
+def raw_imu_message(stamp, frame_id: str, accel, rate: float, accel_var, rate_var, types=ROS_TYPES) -> Imu:
+    """The raw Imu of one sample (imu_message_builder's, for a single message)."""
+    return imu_message_builder(frame_id, accel_var, rate_var, types)(stamp, accel, rate)
 
 
 def encoder_message(stamp, angle: float, speed: float, types=ROS_TYPES) -> JointState:

@@ -273,7 +273,8 @@ class PlantNode(Node):
                 self._published_wall.popitem(last=False)
         # the state first: it starts the control loop's critical path (clock readers are not on it)
         self.state_pub.publish(msg)
-        self.clock_pub.publish(Clock(clock=stamp))
+        if self.clock_pub.get_subscription_count():   # as DDS would drop it without a matched reader
+            self.clock_pub.publish(Clock(clock=stamp))
         if self.loop.k == 1 and self._period_one_wall is None:
             self._period_one_wall = self._last_publish_wall
         self._final_state_wall = self._last_publish_wall
