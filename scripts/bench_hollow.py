@@ -3,7 +3,8 @@
 
 Five processes take and publish what the lockstep graph's five nodes take and publish each
 period: the same topics, message types, QoS, readers, extra subscriptions and 10 ms pairing
-timers, and messages of the same shape (built once by the nodes' own builders). They compute
+timers, and messages of the same shape (built once by the nodes' own builders, taken and sent as CDR
+bytes as the nodes do: dicycle_common.wire). They compute
 nothing: the plant answers a torque with the next state, the frame IMU a state with its encoder
 sample and Imu, the rider IMU takes the state and publishes nothing (no reader, as in the graph),
 the estimator answers a paired Imu and encoder sample with a tilt, the controller a paired tilt
@@ -54,8 +55,9 @@ def role_main(role: str, seconds: float) -> int:
     from diagnostic_msgs.msg import DiagnosticArray
     from dicycle_common.executors import make_executor
     from dicycle_common.qos import reliable_input, reliable_output
+    from dicycle_common.wire import light_types, publish_cdr, subscribe_cdr
     from dicycle_controller.messages import torque_message
-    from dicycle_estimator.messages import encoder_message, raw_imu_message
+    from dicycle_estimator.messages import encoder_message, imu_message_builder
     from dicycle_msgs.msg import ControllerStatus, PlantState, RiderTorque, TiltEstimate, WheelTorque
     from rclpy.node import Node
     from rclpy.qos import qos_profile_sensor_data
@@ -68,27 +70,29 @@ def role_main(role: str, seconds: float) -> int:
     node = Node(role)
     meter = Meter()
     out, inp = reliable_output(), reliable_input()
-    stamp = Time()
-    imu_msg = raw_imu_message(stamp, role, (0.1, 0.2, 9.8), 0.01, 1e-3, 1e-4)
-    enc_msg = encoder_message(stamp, 0.5, 0.1)
+    # the loop's messages as the graph's nodes send them: light messages as CDR (dicycle_common.wire)
+    light = light_types(Time, PlantState, Clock, Imu, JointState, TiltEstimate, WheelTorque)
+    stamp = light.Time()
+    imu_msg = imu_message_builder(role, 1e-3, 1e-4, light)(stamp, (0.1, 0.2, 9.8), 0.01)
+    enc_msg = encoder_message(stamp, 0.5, 0.1, light)
 
     def stamped(msg, step):
-        msg.header.stamp = Time(sec=step)
+        msg.header.stamp = light.Time(sec=step)
         return msg
 
     if role == "plant":
         state_pub = node.create_publisher(PlantState, "state", out)
         clock_pub = node.create_publisher(Clock, "/clock", out)
         node.create_publisher(DiagnosticArray, "diagnostics", 10)
-        state = PlantState(model="full", step=0)
+        state = light.PlantState(model="full", step=0)
         run = {"seq": 0, "t0": None, "done": False}
 
         def publish(step):
             state.step = step
-            state.header.stamp = Time(sec=step)
-            state_pub.publish(state)
+            state.header.stamp = light.Time(sec=step)
+            publish_cdr(state_pub, state)
             if clock_pub.get_subscription_count():
-                clock_pub.publish(Clock(clock=state.header.stamp))
+                publish_cdr(clock_pub, light.Clock(clock=state.header.stamp))
 
         def on_torque(msg):
             if msg.header.stamp.sec != run["seq"] or run["done"]:
@@ -104,7 +108,7 @@ def role_main(role: str, seconds: float) -> int:
             run["seq"] += 1
             publish(run["seq"])
 
-        node.create_subscription(WheelTorque, "wheel_torque", on_torque, inp)
+        subscribe_cdr(node, WheelTorque, "wheel_torque", on_torque, inp)
         node.create_subscription(RiderTorque, "rider_torque", lambda msg: None, inp)
     elif role in ("frame_imu", "rider_imu"):
         prefix = "" if role == "frame_imu" else "rider/"
@@ -114,16 +118,16 @@ def role_main(role: str, seconds: float) -> int:
         def on_state(msg):
             meter.saw(msg.step)
             if enc_pub.get_subscription_count():
-                enc_pub.publish(stamped(enc_msg, msg.step))
+                publish_cdr(enc_pub, stamped(enc_msg, msg.step))
             if imu_pub.get_subscription_count():
-                imu_pub.publish(stamped(imu_msg, msg.step))
+                publish_cdr(imu_pub, stamped(imu_msg, msg.step))
 
-        node.create_subscription(PlantState, "state", on_state, inp)
+        subscribe_cdr(node, PlantState, "state", on_state, inp)
     elif role == "estimator":
         tilt_pub = node.create_publisher(TiltEstimate, "tilt", out)
         node.create_publisher(Imu, "imu/data", out)
-        tilt = TiltEstimate(state_names=["theta", "gyro_bias"], covariance=[1e-4, 0.0, 0.0, 1e-6],
-                            filter_name="kalman")
+        tilt = light.TiltEstimate(state_names=["theta", "gyro_bias"], covariance=[1e-4, 0.0, 0.0, 1e-6],
+                                  filter_name="kalman")
         pending = {}
 
         def on_side(kind):
@@ -133,17 +137,17 @@ def role_main(role: str, seconds: float) -> int:
                     return
                 del pending[step]
                 meter.saw(step)
-                tilt_pub.publish(stamped(tilt, step))
+                publish_cdr(tilt_pub, stamped(tilt, step))
             return callback
 
-        node.create_subscription(Imu, "imu/data_raw", on_side("imu"), qos_profile_sensor_data)
-        node.create_subscription(JointState, "wheel_encoder", on_side("encoder"), inp)
+        subscribe_cdr(node, Imu, "imu/data_raw", on_side("imu"), qos_profile_sensor_data)
+        subscribe_cdr(node, JointState, "wheel_encoder", on_side("encoder"), inp)
         node.create_timer(0.01, lambda: None)
     else:
         torque_pub = node.create_publisher(WheelTorque, "wheel_torque", out)
         node.create_publisher(ControllerStatus, "controller_status", out)
         cmd = SimpleNamespace(torque=0.0, current=0.0, state=2)
-        tilt_in = TiltEstimate()
+        tilt_in = light.TiltEstimate()
         pending = {}
 
         def on_side(kind):
@@ -153,11 +157,11 @@ def role_main(role: str, seconds: float) -> int:
                     return
                 del pending[step]
                 meter.saw(step)
-                torque_pub.publish(torque_message(stamped(tilt_in, step).header, cmd, 12345))
+                publish_cdr(torque_pub, torque_message(stamped(tilt_in, step).header, cmd, 12345, light))
             return callback
 
-        node.create_subscription(TiltEstimate, "tilt", on_side("tilt"), inp)
-        node.create_subscription(JointState, "wheel_encoder", on_side("encoder"), inp)
+        subscribe_cdr(node, TiltEstimate, "tilt", on_side("tilt"), inp)
+        subscribe_cdr(node, JointState, "wheel_encoder", on_side("encoder"), inp)
         node.create_subscription(Bool, "mat_pressed", lambda msg: None, inp)
         node.create_subscription(UInt8, "mat_load", lambda msg: None, inp)
         node.create_subscription(RiderTorque, "rider_torque", lambda msg: None, inp)

@@ -12,14 +12,14 @@ from conftest import ROOT, fresh_python_json
 
 SRC = Path(ROOT, "src")
 PURE = {
-    "dicycle_common": ("errors", "defaults", "pairing", "summary", "controller_states", "realtime", "slow_poll"),
+    "dicycle_common": ("errors", "defaults", "pairing", "summary", "controller_states", "realtime", "slow_poll", "cdr"),
     "dicycle_plant": ("params", "equations", "terrain", "model", "linear", "simulation", "rider",
                       "loop", "verdict", "config", "messages"),
     "dicycle_estimator": ("sensors", "imu", "mount", "kalman", "filterpy_kalman", "complementary", "tracker",
                           "config", "defaults", "messages"),
     "dicycle_controller": ("law", "supervisor", "controller", "scripted", "profiles", "controller_config",
                            "ground_truth_run", "messages"),
-    "dicycle_analysis": ("bags", "spectrum", "resonance", "closed_loop", "pipeline", "report", "figures", "cdr",
+    "dicycle_analysis": ("bags", "spectrum", "resonance", "closed_loop", "pipeline", "report", "figures",
                          "imu_kalman", "log_convert", "msgdefs", "sources"),
     "dicycle_cli": ("messages",),                    # graph_verbs.py, bag_verbs.py, main.py: the command (ROS)
     "dicycle_batch": ("engine", "sweep"),            # bag.py: rclpy serialisation (ROS)
@@ -43,7 +43,7 @@ def modules_of(package):
 
 
 def test_every_module_is_either_pure_or_a_node_or_named_glue():
-    glue = {"dicycle_common": {"ros_params", "executors", "node_main", "output_gate", "qos"}, "dicycle_batch": {"bag"},
+    glue = {"dicycle_common": {"ros_params", "executors", "node_main", "output_gate", "qos", "wire"}, "dicycle_batch": {"bag"},
             "dicycle_cli": {"graph_verbs", "bag_verbs", "main"}}
     for package in PURE:
         listed = set(PURE[package]) | set(NODES.get(package, ())) | glue.get(package, set())

@@ -1,4 +1,4 @@
-"""dicycle_analysis.cdr against rclpy's serialize_message: the same bytes for every message the
+"""dicycle_common.cdr against rclpy's serialize_message: the same bytes for every message the
 project writes (rclpy leaves its padding uninitialised, so pad bytes are compared as zero on
 our side only), the same decoded message, and light stand-ins that the builders fill alike."""
 from __future__ import annotations
@@ -14,7 +14,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Header
 
-from dicycle_analysis import cdr
+from dicycle_common import cdr
 from dicycle_analysis.bags import DICYCLE_TOPICS, message_class
 
 TYPES = sorted({message_class(t) for t in DICYCLE_TOPICS.values()}, key=lambda c: c.__name__)
@@ -194,3 +194,93 @@ def test_an_uncovered_type_is_refused_by_name():
 
     with pytest.raises(cdr.CdrError, match="WideText.text: type 'wstring'"):
         cdr.Encoder(WideText)
+
+
+def exact_fields(msg):
+    """Every leaf field of a real or light message, floats by their bits (NaN, -0.0 included)."""
+    def exact(value):
+        if hasattr(value, "get_fields_and_field_types"):
+            return exact_fields(value)
+        if isinstance(value, float):
+            return struct.pack("<d", value)
+        if isinstance(value, (str, bytes, bool, int)):
+            return value
+        return [exact(v) for v in value]          # numpy arrays, array.array, lists
+    return [(name, exact(getattr(msg, name))) for name in msg.get_fields_and_field_types()]
+
+
+@pytest.mark.parametrize("cls", TYPES, ids=lambda c: c.__name__)
+def test_rclpy_bytes_decode_to_every_field_bit_for_bit(cls):
+    """What the loop's raw subscriptions take (dicycle_common.wire): rclpy's bytes, with its
+    uninitialised padding, decode to the message rclpy serialised."""
+    rng = np.random.default_rng(11)
+    for _ in range(30):
+        msg = random_message(cls, rng)
+        decoded = cdr.deserialize(serialize_message(msg), cls)
+        assert type(decoded) is cdr.light_type(cls)
+        assert exact_fields(decoded) == exact_fields(msg)
+        assert cdr.serialize(decoded) == cdr.serialize(msg)
+
+
+@pytest.mark.parametrize("value", [math.nan, -math.nan, math.inf, -math.inf, -0.0, 5e-324, 1.7976931348623157e308])
+def test_special_floats_decode_bit_for_bit(value):
+    msg = PlantState(x=value, energy=value, model="full")
+    imu = Imu()
+    imu.linear_acceleration.z = value
+    imu.linear_acceleration_covariance[4] = value
+    for m in (msg, imu):
+        assert exact_fields(cdr.deserialize(serialize_message(m), type(m))) == exact_fields(m)
+
+
+@pytest.mark.parametrize("cls", TYPES, ids=lambda c: c.__name__)
+def test_truncated_bytes_are_refused_or_lose_only_padding(cls):
+    msg = random_message(cls, np.random.default_rng(3))
+    data = serialize_message(msg)
+    for cut in range(len(data)):
+        try:
+            decoded = cdr.deserialize(data[:cut], cls)
+        except cdr.CdrError as err:
+            assert isinstance(err, ValueError) and cls.__name__ in str(err)
+            continue
+        assert exact_fields(decoded) == exact_fields(msg), f"{cut} of {len(data)} bytes decoded to other values"
+
+
+def test_big_endian_cdr_is_refused_by_name():
+    data = b"\x00\x00\x00\x00" + serialize_message(WheelTorque())[4:]
+    with pytest.raises(cdr.CdrError, match="WheelTorque: not little-endian"):
+        cdr.deserialize(data, WheelTorque)
+
+
+def test_a_raw_subscription_drops_bytes_that_do_not_decode_with_a_warning():
+    from dicycle_common.wire import publish_cdr, subscribe_cdr
+
+    class StubNode:
+        def __init__(self):
+            self.warnings, self.created = [], None
+
+        def get_logger(self):
+            return self
+
+        def warn(self, text, **_):
+            self.warnings.append(text)
+
+        def create_subscription(self, msg_type, topic, callback, qos, raw=False):
+            self.created = (msg_type, topic, callback, qos, raw)
+            return "subscription"
+
+    node, got = StubNode(), []
+    assert subscribe_cdr(node, WheelTorque, "wheel_torque", got.append, 10) == "subscription"
+    msg_type, topic, on_bytes, qos, raw = node.created
+    assert (msg_type, topic, qos, raw) == (WheelTorque, "wheel_torque", 10, True)
+    on_bytes(serialize_message(WheelTorque(torque=1.5, token=7)))
+    on_bytes(b"\x00\x01\x00\x00\x01")
+    assert [(m.torque, m.token) for m in got] == [(1.5, 7)]
+    assert len(node.warnings) == 1 and "wheel_torque: dropped a message that is not WheelTorque CDR" in node.warnings[0]
+
+    class StubPublisher:
+        def publish(self, data):
+            self.data = data
+    pub = StubPublisher()
+    light = cdr.light_type(WheelTorque)(torque=2.0)
+    assert publish_cdr(pub, light) == pub.data == cdr.serialize(light)
+    assert deserialize_message(pub.data, WheelTorque) == WheelTorque(torque=2.0)

@@ -29,7 +29,7 @@ import numpy as np
 from dicycle_plant.params import GRAVITY
 
 from .bags import BagError, BagWriter
-from .cdr import serialize
+from dicycle_common.cdr import serialize
 
 COLUMNS = ("t", "angle", "rate", "ax", "ay", "az", "gx", "gy", "gz")
 ALIASES = {"time": "t", "stamp": "t", "timestamp": "t", "pitch": "angle", "theta": "angle", "tilt": "angle",

@@ -20,7 +20,7 @@ class BagOut:
     def __init__(self, g: Graph, bag_writer=None):
         from builtin_interfaces.msg import Time
         from dicycle_analysis.bags import DICYCLE_TOPICS, BagWriter
-        from dicycle_analysis.cdr import light_type, serialize
+        from dicycle_common.cdr import light_type, serialize
         from dicycle_common.summary import StateCsvWriter
         from dicycle_controller import messages as controller_messages
         from dicycle_estimator import messages as estimator_messages

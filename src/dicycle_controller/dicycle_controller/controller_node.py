@@ -27,6 +27,7 @@ from dicycle_common.errors import ParameterError
 from dicycle_common.controller_states import BALANCED
 from dicycle_common.pairing import StampPairing
 from dicycle_common.ros_params import declare_from_table, package_defaults
+from dicycle_common.wire import light_types, publish_cdr, subscribe_cdr
 from rcl_interfaces.msg import SetParametersResult
 from dicycle_common.node_main import node_main
 from rclpy.node import Node
@@ -67,13 +68,14 @@ class ControllerNode(Node):
         self.run_over = False
 
         reliable = reliable_input()
+        # the loop's messages as CDR bytes of light messages (dicycle_common.wire)
+        self.types = light_types(WheelTorque, ControllerStatus)
         self.torque_pub = self.create_publisher(WheelTorque, "wheel_torque", reliable_output())
         self.status_pub = self.create_publisher(ControllerStatus, "controller_status", reliable_output())
         wanted = parse_wait_readers(self.values["wait_readers"], ("wheel_torque", "controller_status"))
         self.gate = OutputGate(self, wanted, {"wheel_torque": self.torque_pub, "controller_status": self.status_pub},
-                               lambda: (self.create_subscription(TiltEstimate, "tilt", self._on_tilt, reliable),
-                                        self.create_subscription(JointState, "wheel_encoder", self._on_encoder,
-                                                                 reliable)))
+                               lambda: (subscribe_cdr(self, TiltEstimate, "tilt", self._on_tilt, reliable),
+                                        subscribe_cdr(self, JointState, "wheel_encoder", self._on_encoder, reliable)))
         self.create_subscription(Bool, "mat_pressed", self._on_mat, reliable)
         self.create_subscription(UInt8, "mat_load", self._on_mat_load, reliable)
         self.create_subscription(RiderTorque, "rider_torque", self._on_rider, reliable)
@@ -177,7 +179,7 @@ class ControllerNode(Node):
                                     f"{self.core.settings.rules.safe_ramp_time} s")
             # stamped with the last control instant (sim time), like every other status
             last = self.core._last_t or 0.0
-            stamp = WheelTorque().header.stamp
+            stamp = self.types.WheelTorque().header.stamp
             stamp.sec, stamp.nanosec = int(last), int(round((last % 1.0) * 1e9)) % NS
             self._publish_status(stamp, cmd, self.latest_speed[0])
 
@@ -199,13 +201,13 @@ class ControllerNode(Node):
         self.answered_clock = ns
         cmd = self.core.command(ns / NS, math.nan, math.nan, False, *self.latest_speed,
                                 self.mat, self.pedal_torque)
-        header = WheelTorque().header
+        header = self.types.WheelTorque().header
         header.stamp = msg.clock
         self._publish(header, cmd, self.latest_speed[0])
 
     # ---- outputs --------------------------------------------------------------------------
     def _publish(self, header, cmd, speed):
-        self.torque_pub.publish(torque_message(header, cmd, self.cfg.command_token))
+        publish_cdr(self.torque_pub, torque_message(header, cmd, self.cfg.command_token, self.types))
         self._publish_status(header.stamp, cmd, speed)
 
     def _publish_status(self, stamp, cmd, speed):
@@ -215,7 +217,7 @@ class ControllerNode(Node):
         if not self.status_pub.get_subscription_count():   # off the control loop: only for readers
             return
         age = time.monotonic() - self.last_estimate_wall if self.last_estimate_wall is not None else math.inf
-        self.status_pub.publish(status_message(stamp, cmd, self.core, age, speed))
+        publish_cdr(self.status_pub, status_message(stamp, cmd, self.core, age, speed, self.types))
 
 
 main = node_main(ControllerNode, "controller")

@@ -25,6 +25,7 @@ from sensor_msgs.msg import Imu, JointState
 from dicycle_common.output_gate import OutputGate, parse_wait_readers
 from dicycle_common.pairing import StampPairing
 from dicycle_common.ros_params import declare_from_table, refuse_live_changes
+from dicycle_common.wire import light_types, publish_cdr, subscribe_cdr
 
 from .config import ESTIMATOR_PARAMETERS, SENSOR_PARAMETERS, EstimatorConfig
 from .defaults import node_defaults
@@ -51,6 +52,7 @@ class EstimatorNode(Node):
         self.tilt_pub = self.create_publisher(TiltEstimate, "tilt", reliable_output())
         self.imu_pub = self.create_publisher(Imu, "imu/data", reliable_output())
         self._reliable = reliable
+        self.types = light_types(TiltEstimate)       # outputs as CDR of light messages (dicycle_common.wire)
         wanted = parse_wait_readers(values["wait_readers"], ("tilt", "imu/data"))
         self.gate = OutputGate(self, wanted, {"tilt": self.tilt_pub, "imu/data": self.imu_pub}, self._open_inputs)
         self.get_logger().info(f"estimator: {self.cfg.filter} filter, axes forward {self.cfg.axes.forward} "
@@ -59,9 +61,9 @@ class EstimatorNode(Node):
 
     # ---- inputs ---------------------------------------------------------------------------
     def _open_inputs(self):
-        self.create_subscription(Imu, "imu/data_raw", self._on_imu, qos_profile_sensor_data)
+        subscribe_cdr(self, Imu, "imu/data_raw", self._on_imu, qos_profile_sensor_data)
         if self.wants_encoder:
-            self.create_subscription(JointState, "wheel_encoder", self._on_encoder, self._reliable)
+            subscribe_cdr(self, JointState, "wheel_encoder", self._on_encoder, self._reliable)
             self.create_timer(0.01, self._flush_expired)
 
     def _on_encoder(self, msg: JointState):
@@ -114,9 +116,9 @@ class EstimatorNode(Node):
                                    "samples' rate; set sample_rate to silence this")
         if est is None:
             return
-        self.tilt_pub.publish(tilt_message(msg, est, self.tracker))
+        publish_cdr(self.tilt_pub, tilt_message(msg, est, self.tracker, self.types))
         if self.imu_pub.get_subscription_count():       # off the control loop: only for readers
-            self.imu_pub.publish(orientation_message(msg, est, self.body_sensor))
+            publish_cdr(self.imu_pub, orientation_message(msg, est, self.body_sensor))
 
 
 main = node_main(EstimatorNode, "estimator")

@@ -20,6 +20,8 @@ from sensor_msgs.msg import Imu, JointState
 
 from dicycle_common.output_gate import OutputGate
 from dicycle_common.ros_params import declare_from_table, refuse_live_changes
+from dicycle_common.wire import light_types, subscribe_cdr
+from dicycle_common.cdr import serialize
 
 from .config import IMU_PARAMETERS, SENSOR_PARAMETERS, ImuNodeConfig
 from .defaults import node_defaults
@@ -44,8 +46,10 @@ class ImuNode(Node):
                         if self.cfg.publish_encoder else None)
         # subscribes to state (the plant's start gate counts it) once its outputs have their readers
         self.gate = OutputGate(self, self.cfg.wait_readers, {"imu/data_raw": self.pub, "wheel_encoder": self.enc_pub},
-                               lambda: self.create_subscription(PlantState, "state", self._on_state, reliable))
-        self.build_imu = imu_message_builder(self.cfg.frame_id, self.accel_var, self.rate_var)
+                               lambda: subscribe_cdr(self, PlantState, "state", self._on_state, reliable))
+        # the loop's messages go out as CDR bytes of light messages (dicycle_common.wire)
+        self.types = light_types(Imu, JointState)
+        self.build_imu = imu_message_builder(self.cfg.frame_id, self.accel_var, self.rate_var, self.types)
         self._last_stamp = self._last_sample = self._last_msgs = None
         self.published = 0
         self.get_logger().info(
@@ -67,11 +71,13 @@ class ImuNode(Node):
         self._publish()
 
     def _messages(self):
-        """(Imu, JointState or None) of the last sample, built once, when a reader first wants them."""
+        """(Imu, JointState or None) of the last sample as CDR bytes, built once, when a reader
+        first wants them."""
         if self._last_msgs is None:
             stamp, accel, gyro, angle, speed = self._last_sample
-            self._last_msgs = (self.build_imu(stamp, accel, gyro),
-                               encoder_message(stamp, angle, speed) if self.enc_pub is not None else None)
+            self._last_msgs = (serialize(self.build_imu(stamp, accel, gyro)),
+                               serialize(encoder_message(stamp, angle, speed, self.types))
+                               if self.enc_pub is not None else None)
         return self._last_msgs
 
     def _publish(self):

@@ -9,7 +9,7 @@ from dicycle_msgs.msg import PlantState
 
 NS = 1_000_000_000
 # the message classes the builders fill: ROS's own, or the batch engine's light stand-ins of
-# them (dicycle_analysis.cdr.light_type), so both paths run the same builder code
+# them (dicycle_common.cdr.light_type), so both paths run the same builder code
 ROS_TYPES = SimpleNamespace(Time=Time, PlantState=PlantState)
 
 

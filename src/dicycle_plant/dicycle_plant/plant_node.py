@@ -14,6 +14,7 @@ from collections import OrderedDict, deque
 
 import numpy as np
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from dicycle_msgs.msg import PlantState, RiderTorque, WheelTorque
 from rclpy.clock import Clock as RclClock, ClockType
@@ -31,6 +32,7 @@ from .params import ParameterError
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from .simulation import SimulationError
 from dicycle_common.summary import StateCsvWriter
+from dicycle_common.wire import light_types, publish_cdr, subscribe_cdr
 from .loop import arrival_segments
 from .verdict import Deadlines, RunRecord, deadline_line
 
@@ -56,7 +58,9 @@ class PlantNode(Node):
         self.state_pub = self.create_publisher(PlantState, "state", reliable_output())
         self.clock_pub = self.create_publisher(Clock, "/clock", reliable_output())
         self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.wheel_sub = self.create_subscription(WheelTorque, "wheel_torque", self._on_wheel_torque, reliable)
+        self.wheel_sub = subscribe_cdr(self, WheelTorque, "wheel_torque", self._on_wheel_torque, reliable)
+        # the loop's messages as CDR bytes of light messages (dicycle_common.wire)
+        self.types = light_types(Time, PlantState, Clock)
         self.create_subscription(RiderTorque, "rider_torque", self._on_rider_torque, reliable)
         self.loop = PlantLoop(self.cfg)
 
@@ -263,7 +267,7 @@ class PlantNode(Node):
     def _publish_state(self) -> dict:
         """Publish the current state (and /clock); return its outputs."""
         outputs = self.loop.sim.outputs()
-        msg = state_message(self.loop.stamp_ns, self.cfg.frame_id, outputs)
+        msg = state_message(self.loop.stamp_ns, self.cfg.frame_id, outputs, self.types)
         stamp = msg.header.stamp
         self._last_publish_wall = time.monotonic()
         if self.loop.stamp_ns not in self._published_wall:
@@ -272,9 +276,9 @@ class PlantNode(Node):
             while len(self._published_wall) > 1000:
                 self._published_wall.popitem(last=False)
         # the state first: it starts the control loop's critical path (clock readers are not on it)
-        self.state_pub.publish(msg)
+        publish_cdr(self.state_pub, msg)
         if self.clock_pub.get_subscription_count():   # as DDS would drop it without a matched reader
-            self.clock_pub.publish(Clock(clock=stamp))
+            publish_cdr(self.clock_pub, self.types.Clock(clock=stamp))
         if self.loop.k == 1 and self._period_one_wall is None:
             self._period_one_wall = self._last_publish_wall
         self._final_state_wall = self._last_publish_wall

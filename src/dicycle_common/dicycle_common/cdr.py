@@ -93,7 +93,7 @@ def _flatten(cls, prefix, out):
         elif "/" in typ and element is None:
             _flatten(message_type(typ), path, out)
         else:
-            raise CdrError(f"{cls.__name__}.{name}: type {typ!r} is not covered by dicycle_analysis.cdr")
+            raise CdrError(f"{cls.__name__}.{name}: type {typ!r} is not covered by dicycle_common.cdr")
     return out
 
 
@@ -213,6 +213,115 @@ def serialize(msg) -> bytes:
     if enc is None:
         enc = _ENCODERS[cls] = Encoder(cls)
     return enc.encode(msg)
+
+
+def _nested_messages(cls, prefix) -> list:
+    """[(attribute path, message class)] of the messages nested in cls (not in its sequences or
+    arrays), outermost first."""
+    out = []
+    for name, typ in cls.get_fields_and_field_types().items():
+        if "/" in typ and not (_ARRAY.match(typ) or _SEQUENCE.match(typ)):
+            nested = message_type(typ)
+            out.append((prefix + (name,), nested))
+            out += _nested_messages(nested, prefix + (name,))
+    return out
+
+
+def _read_string(b, o: int) -> tuple:
+    """(text, offset after it) of the CDR string at offset o (aligned by the caller)."""
+    (n,) = _U32.unpack_from(b, o)
+    end = o + 4 + n
+    if n == 0 or end > len(b) or b[end - 1] != 0:
+        raise CdrError(f"a string of {n} bytes at offset {o} does not fit in {len(b)} bytes or lacks its NUL")
+    return b[o + 4:end - 1].decode("utf-8"), end
+
+
+def _align(size: int) -> str:
+    return f"o += -(o - 4) % {size}" if size > 1 else ""
+
+
+def _read_source(cls) -> tuple:
+    """Python source of read(b, o) -> (light message, offset after it) for one message class,
+    the mirror of _source's write, and its constants."""
+    # every leaf field is read below: the message and its nested messages are made without defaults
+    lines, consts = ["def read(b, o):", "    m = L.__new__(L)"], {}
+    for k, (path, nested) in enumerate(_nested_messages(cls, ())):
+        consts[f"N{k}"] = light_type(nested)
+        lines.append(f"    m.{'.'.join(path)} = N{k}.__new__(N{k})")
+    for k, step in enumerate(_flatten(cls, (), [])):
+        kind = step[0]
+        if kind == "group":
+            consts[f"G{k}"] = _Group(step[1]).structs
+            targets = ", ".join("m." + ".".join(p) for p, _, _ in step[1])
+            lines += [f"    s = G{k}[(o - 4) % 8]", f"    {targets}, = s.unpack_from(b, o)", "    o += s.size"]
+            continue
+        attr = "m." + ".".join(step[1])
+        if kind == "string":
+            lines += [f"    {_align(4)}", f"    {attr}, o = string(b, o)"]
+        elif kind == "array":
+            _, _, code, size, n = step
+            consts[f"A{k}"] = struct.Struct(f"<{n}{code}")
+            lines += [f"    {_align(size)}", f"    {attr} = list(A{k}.unpack_from(b, o))", f"    o += {n * size}"]
+        elif kind == "seq":
+            _, _, code, size = step
+            lines += [f"    {_align(4)}", "    (n,) = U32.unpack_from(b, o)", "    o += 4", "    if n:",
+                      f"        {_align(size)}", f"        {attr} = list(struct.unpack_from('<%d{code}' % n, b, o))",
+                      f"        o += n * {size}", "    else:", f"        {attr} = []"]
+        elif kind == "strseq":
+            lines += [f"    {_align(4)}", "    (n,) = U32.unpack_from(b, o)", "    o += 4", "    v = []",
+                      "    for _ in range(n):", f"        {_align(4)}", "        text, o = string(b, o)",
+                      "        v.append(text)", f"    {attr} = v"]
+        else:                                         # a sequence or an array of messages
+            consts[f"R{k}"] = decoder(step[2]).read
+            if kind == "msgseq":
+                lines += [f"    {_align(4)}", "    (n,) = U32.unpack_from(b, o)", "    o += 4"]
+            else:
+                lines.append(f"    n = {step[3]}")
+            lines += ["    v = []", "    for _ in range(n):", f"        e, o = R{k}(b, o)", "        v.append(e)",
+                      f"    {attr} = v"]
+    lines.append("    return m, o")
+    return "\n".join(line for line in lines if line.strip()), consts
+
+
+class Decoder:
+    """decode(data) -> a light_type message of this class holding the fields of the CDR bytes
+    data (little-endian plain CDR with its encapsulation header, as rclpy's raw subscriptions
+    take them): every number bit for bit, sequences and arrays as lists. Bytes that are not
+    little-endian CDR or end too early raise CdrError."""
+
+    def __init__(self, cls):
+        self.cls = cls
+        self.source, consts = _read_source(cls)
+        scope = dict(consts, L=light_type(cls), U32=_U32, struct=struct, string=_read_string)
+        exec(compile(self.source, f"<cdr read {cls.__name__}>", "exec"), scope)
+        self.read = scope["read"]
+
+    def decode(self, data):
+        if data[:2] != ENCAPSULATION[:2]:
+            raise CdrError(f"{self.cls.__name__}: not little-endian plain CDR (header {bytes(data[:4])!r})")
+        try:
+            msg, _ = self.read(data, 4)
+        except (struct.error, UnicodeDecodeError, CdrError) as err:
+            raise CdrError(f"{self.cls.__name__}: {len(data)} bytes of CDR end too early or are corrupt: "
+                           f"{err}") from err
+        return msg
+
+
+_DECODERS: dict = {}
+
+
+def decoder(cls) -> Decoder:
+    """The Decoder of a message class, compiled once."""
+    dec = _DECODERS.get(cls)
+    if dec is None:
+        dec = _DECODERS[cls] = Decoder(cls)
+    return dec
+
+
+def deserialize(data, cls):
+    """A light_type message of cls from CDR bytes (as rclpy's deserialize_message reads them,
+    but into the light stand-in: numbers bit for bit, arrays and sequences as lists)."""
+    return decoder(cls).decode(data)
 
 
 _LIGHT: dict = {}

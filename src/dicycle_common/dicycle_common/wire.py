@@ -1,0 +1,44 @@
+"""The control loop's messages on the wire without rclpy's message conversion (node glue).
+
+rclpy turns every message it takes into a Python message object and every message it publishes
+into a C struct, field by field: on the hollow loop (scripts/bench_hollow.py, the graph's
+messages and no work) that was a third of the CPU per period. The loop's nodes instead take the
+CDR bytes (a raw subscription) and decode them with dicycle_common.cdr into light stand-ins of
+the message classes, and publish the bytes that cdr encodes from the light messages their
+builders fill: the same numbers bit for bit (test_cdr.py), the same types and QoS on the wire,
+zero padding. Any other reader or writer of these topics (a recorder, a rider-input publisher,
+a foreign node) sees standard CDR.
+"""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+from . import cdr
+
+
+def light_types(*classes) -> SimpleNamespace:
+    """The light stand-ins (cdr.light_type) of message classes, by class name: a builder's `types`."""
+    return SimpleNamespace(**{cls.__name__: cdr.light_type(cls) for cls in classes})
+
+
+def subscribe_cdr(node, msg_type, topic: str, callback, qos):
+    """node.create_subscription for msg_type that hands callback the decoded light message; bytes
+    that do not decode as msg_type are dropped with a warning (at most one a second)."""
+    decode, logger = cdr.decoder(msg_type).decode, node.get_logger()
+
+    def on_bytes(data: bytes):
+        try:
+            msg = decode(data)
+        except cdr.CdrError as err:
+            logger.warn(f"{topic}: dropped a message that is not {msg_type.__name__} CDR: {err}",
+                        throttle_duration_sec=1.0)
+            return
+        callback(msg)
+    return node.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
+
+
+def publish_cdr(publisher, msg) -> bytes:
+    """Publish a (light) message as its CDR bytes; the bytes, for a re-send."""
+    data = cdr.serialize(msg)
+    publisher.publish(data)
+    return data
