@@ -263,3 +263,35 @@ def test_a_scalar_low_pass_channel_gives_the_bits_of_a_one_entry_array_channel(s
         assert isinstance(got, float)
         assert np.float64(got).view(np.int64) == expect.view(np.int64)[0]
     assert rng_scalar.bit_generator.state == rng_array.bit_generator.state
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_list_low_pass_channel_gives_the_bits_of_an_array_channel(seed):
+    """The accelerometer's channel runs per axis on Python floats: the same outputs, bit for bit,
+    and the same generator state after, as the channel on a 3-entry array (its form before)."""
+    inputs = np.random.default_rng(200 + seed).normal(0.0, 20.0, (500, 3))
+    sigma = [0.004, 0.0045, 0.006]
+    rng_list, rng_array = np.random.default_rng(seed), np.random.default_rng(seed)
+    floats = LowPassChannel(50.0, 0.01, sigma, rng_list)
+    array = LowPassChannel(50.0, 0.01, np.array(sigma), rng_array)
+    for u in inputs:
+        got, expect = floats.step(u.tolist()), array.step(u)
+        assert isinstance(got, list) and all(isinstance(v, float) for v in got)
+        assert np.array(got).view(np.int64).tolist() == expect.view(np.int64).tolist()
+    assert rng_list.bit_generator.state == rng_array.bit_generator.state
+
+
+@pytest.mark.parametrize("lsb, top", [(0.0123, 39.1), (0.0, 5.0), (2.0 ** -7, 3.0), (1e-300, 1.0)])
+def test_the_adc_conversion_on_floats_gives_the_bits_of_round_then_clip(lsb, top):
+    """imu._convert_float (one Python float) against np.clip(np.round(v / lsb) * lsb, -top, top):
+    halves of the code grid, signed zeros (np.rint(-0.3) is -0.0), beyond the range, and values
+    whose code is beyond 2**52 or not finite."""
+    from dicycle_estimator.imu import _convert_float
+    rng = np.random.default_rng(8)
+    values = np.concatenate([rng.normal(0.0, 2.0 * top, 5000), (np.arange(-400, 400) + 0.5) * (lsb or 0.01),
+                             [-0.0, 0.0, -0.3 * (lsb or 1.0), 0.3 * (lsb or 1.0), 1e300, -1e300, 1e-310, -1e-310]])
+    with np.errstate(over="ignore"):
+        expect = np.clip(np.round(values / lsb) * lsb, -top, top) if lsb else np.clip(values, -top, top)
+    for value, want in zip(values.tolist(), expect):
+        got = _convert_float(value, lsb, top)
+        assert isinstance(got, float) and np.float64(got).view(np.int64) == want.view(np.int64), value

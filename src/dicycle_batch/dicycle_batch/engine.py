@@ -97,7 +97,7 @@ class Sensor:
             accel, gyro, angle, speed = self.head.sample(state)
         except SensorError:
             return None
-        return tuple(accel.tolist()), (0.0, float(gyro), 0.0), angle, speed
+        return tuple(accel), (0.0, float(gyro), 0.0), angle, speed
 
 
 class Estimator:

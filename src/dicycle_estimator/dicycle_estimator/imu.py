@@ -24,15 +24,19 @@ from .mount import Mount, body_kinematics
 class LowPassChannel:
     """Exact discretisation of  T y' = u + n - y  for sampled, linearly interpolated u.
 
-    sigma an array: a channel per entry (u, y arrays); sigma a scalar: one channel on Python
-    floats (the gyro), the same IEEE operations as on a 1-entry array without numpy's per-call
-    cost, and the same draws (Generator.standard_normal() is standard_normal((1,))[0])."""
+    sigma a scalar: one channel on Python floats (the gyro); a list: a channel per entry on
+    Python floats (the accelerometer), u and y lists; a numpy array: a channel per entry on
+    arrays. All three run the same IEEE operations in the same order and draw the same numbers
+    (Generator.standard_normal() is standard_normal((1,))[0]; a list channel draws its n numbers
+    in one standard_normal((n,))), so they give the same bits (test_sensors.py); the float
+    forms skip numpy's per-call cost."""
 
     def __init__(self, cutoff_hz: float, period: float, sigma, rng: np.random.Generator):
         self.tc = 1.0 / (2.0 * math.pi * cutoff_hz)
         self.h = period
         self.a = math.exp(-period / self.tc)
         self.scalar = np.ndim(sigma) == 0
+        self.floats = self.scalar or isinstance(sigma, (list, tuple))
         self.sigma = float(sigma) if self.scalar else np.asarray(sigma, dtype=float)
         self._shape = None if self.scalar else self.sigma.shape
         self.rng = rng
@@ -41,10 +45,14 @@ class LowPassChannel:
         self._hold = 1.0 - self.a
         self._ramp = self.h - self.tc * (1.0 - self.a)
         self._drive = self.sigma * math.sqrt(1.0 - self.a ** 2)
+        if self.floats and not self.scalar:
+            self.noise, self._drive = self.noise.tolist(), self._drive.tolist()
         self.y = None
         self.u = None
 
     def step(self, u):
+        if self.floats and not self.scalar:
+            return self._step_list([float(v) for v in u])
         u = float(u) if self.scalar else np.asarray(u, dtype=float)
         if self.y is None:
             self.y = u if self.scalar else u.copy()
@@ -54,6 +62,18 @@ class LowPassChannel:
             self.noise = self.a * self.noise + self._drive * self.rng.standard_normal(self._shape)
         self.u = u
         return self.y + self.noise
+
+    def _step_list(self, u: list) -> list:
+        """step() per entry on Python floats, the array form's operations written out."""
+        if self.y is None:
+            self.y = list(u)
+        else:
+            a, hold, ramp, h = self.a, self._hold, self._ramp, self.h
+            self.y = [a * y + hold * up + ((uk - up) / h) * ramp for y, up, uk in zip(self.y, self.u, u)]
+            draws = self.rng.standard_normal(self._shape).tolist()
+            self.noise = [a * n + d * z for n, d, z in zip(self.noise, self._drive, draws)]
+        self.u = u
+        return [y + n for y, n in zip(self.y, self.noise)]
 
 
 @dataclass(frozen=True)
@@ -119,6 +139,18 @@ def _convert(value, lsb: float, top: float):
     return np.minimum(np.maximum(np.rint(value / lsb) * lsb, -top), top)
 
 
+def _convert_float(value: float, lsb: float, top: float) -> float:
+    """_convert of one Python float on Python floats: the same bits (test_sensors.py). round()
+    is round-half-even as np.rint, but gives an int: a zero takes the sign np.rint gives it."""
+    if lsb != 0.0:
+        q = value / lsb
+        if abs(q) < 4503599627370496.0:              # below 2**52; above it q is whole (or not finite)
+            code = round(q)
+            q = code if code else math.copysign(0.0, q)
+        value = q * lsb
+    return min(max(value, -top), top)
+
+
 class SimulatedImu:
     """Turns true specific force [m/s^2] and pitch rate [rad/s] into sampled sensor readings."""
 
@@ -133,7 +165,8 @@ class SimulatedImu:
         if cfg.calibrated:   # what the level calibration sees of the cross-axis terms is removed too
             self.accel_bias -= (self.cross - np.eye(3)) @ np.array([0.0, 0.0, GRAVITY])
         self.gyro_bias = g.bias_bound * DEG * rng.uniform(-1.0, 1.0)
-        self._accel = LowPassChannel(a.bandwidth, cfg.period, cfg.accel_sigma, rng)
+        self.accel_bias = self.accel_bias.tolist()
+        self._accel = LowPassChannel(a.bandwidth, cfg.period, cfg.accel_sigma.tolist(), rng)
         self._gyro = LowPassChannel(g.bandwidth, cfg.period, cfg.gyro_sigma, rng)
         self._walk_a = GRAVITY * a.bias_walk * math.sqrt(cfg.period)
         self._walk_g = g.bias_walk * DEG * math.sqrt(cfg.period)
@@ -143,19 +176,22 @@ class SimulatedImu:
         self.samples = 0
 
     def sample(self, specific_force, pitch_rate: float):
-        """(accel xyz [m/s^2], pitch rate [rad/s]) measured at this sample instant."""
+        """(accel xyz [m/s^2] as a list, pitch rate [rad/s]) measured at this sample instant."""
         f = np.asarray(specific_force, dtype=float)
-        if f.shape != (3,) or not np.isfinite(f).all() or not math.isfinite(pitch_rate):
+        if f.shape != (3,) or not all(map(math.isfinite, f.tolist())) or not math.isfinite(pitch_rate):
             raise SensorError(f"true specific force (3, m/s^2) and pitch rate (rad/s) must be "
                               f"finite, got {specific_force!r}, {pitch_rate!r}")
         if self.samples:
-            self.accel_bias = self.accel_bias + self._walk_a * self._rng.standard_normal(3)
+            walk_a = self._walk_a
+            self.accel_bias = [b + walk_a * z for b, z in zip(self.accel_bias, self._rng.standard_normal(3).tolist())]
             self.gyro_bias += self._walk_g * self._rng.standard_normal()
         self.samples += 1
-        accel = self._accel.step(self.cross @ f) + self.accel_bias
+        # the cross-axis product stays numpy's (its summation order); the rest per axis on floats
+        accel = [v + b for v, b in zip(self._accel.step((self.cross @ f).tolist()), self.accel_bias)]
         rate = self._gyro.step(pitch_rate) + self.gyro_bias
-        accel = _convert(accel, self._lsb_a, self._top_a)
-        rate = float(_convert(rate, self._lsb_g, self._top_g))
+        lsb, top = self._lsb_a, self._top_a
+        accel = [_convert_float(v, lsb, top) for v in accel]
+        rate = _convert_float(rate, self._lsb_g, self._top_g)
         return accel, rate
 
 
