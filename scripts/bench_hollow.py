@@ -49,6 +49,22 @@ class Meter:
         return f"HOLLOW {role} CPU_MS {(self.last[1] - self.first[1]) / periods * 1e3:.4f} PERIODS {periods}"
 
 
+def paired(meter: Meter, answer):
+    """on_side(kind) -> a callback: once both kinds of message of a step are in, answer(step)."""
+    pending = {}
+
+    def on_side(kind):
+        def callback(msg):
+            step = msg.header.stamp.sec
+            if pending.setdefault(step, set()).add(kind) or len(pending[step]) < 2:
+                return
+            del pending[step]
+            meter.saw(step)
+            answer(step)
+        return callback
+    return on_side
+
+
 def role_main(role: str, seconds: float) -> int:
     import rclpy
     from builtin_interfaces.msg import Time
@@ -128,18 +144,7 @@ def role_main(role: str, seconds: float) -> int:
         node.create_publisher(Imu, "imu/data", out)
         tilt = light.TiltEstimate(state_names=["theta", "gyro_bias"], covariance=[1e-4, 0.0, 0.0, 1e-6],
                                   filter_name="kalman")
-        pending = {}
-
-        def on_side(kind):
-            def callback(msg):
-                step = msg.header.stamp.sec
-                if pending.setdefault(step, set()).add(kind) or len(pending[step]) < 2:
-                    return
-                del pending[step]
-                meter.saw(step)
-                publish_cdr(tilt_pub, stamped(tilt, step))
-            return callback
-
+        on_side = paired(meter, lambda step: publish_cdr(tilt_pub, stamped(tilt, step)))
         subscribe_cdr(node, Imu, "imu/data_raw", on_side("imu"), qos_profile_sensor_data)
         subscribe_cdr(node, JointState, "wheel_encoder", on_side("encoder"), inp)
         node.create_timer(0.01, lambda: None)
@@ -148,18 +153,8 @@ def role_main(role: str, seconds: float) -> int:
         node.create_publisher(ControllerStatus, "controller_status", out)
         cmd = SimpleNamespace(torque=0.0, current=0.0, state=2)
         tilt_in = light.TiltEstimate()
-        pending = {}
-
-        def on_side(kind):
-            def callback(msg):
-                step = msg.header.stamp.sec
-                if pending.setdefault(step, set()).add(kind) or len(pending[step]) < 2:
-                    return
-                del pending[step]
-                meter.saw(step)
-                publish_cdr(torque_pub, torque_message(stamped(tilt_in, step).header, cmd, 12345, light))
-            return callback
-
+        on_side = paired(meter, lambda step: publish_cdr(
+            torque_pub, torque_message(stamped(tilt_in, step).header, cmd, 12345, light)))
         subscribe_cdr(node, TiltEstimate, "tilt", on_side("tilt"), inp)
         subscribe_cdr(node, JointState, "wheel_encoder", on_side("encoder"), inp)
         node.create_subscription(Bool, "mat_pressed", lambda msg: None, inp)
