@@ -71,7 +71,8 @@ def role_main(role: str, seconds: float) -> int:
     from diagnostic_msgs.msg import DiagnosticArray
     from dicycle_common.executors import make_executor
     from dicycle_common.qos import reliable_input, reliable_output
-    from dicycle_common.wire import light_types, publish_cdr, subscribe_cdr
+    from dicycle_common.cdr import light_types
+    from dicycle_common.wire import publish_cdr, subscribe_cdr
     from dicycle_controller.messages import torque_message
     from dicycle_estimator.messages import encoder_message, imu_message_builder
     from dicycle_msgs.msg import ControllerStatus, PlantState, RiderTorque, TiltEstimate, WheelTorque

@@ -20,7 +20,7 @@ class BagOut:
     def __init__(self, g: Graph, bag_writer=None):
         from builtin_interfaces.msg import Time
         from dicycle_analysis.bags import DICYCLE_TOPICS, BagWriter
-        from dicycle_common.cdr import light_type, serialize
+        from dicycle_common.cdr import light_types, serialize
         from dicycle_common.summary import StateCsvWriter
         from dicycle_controller import messages as controller_messages
         from dicycle_estimator import messages as estimator_messages
@@ -32,9 +32,8 @@ class BagOut:
         # the nodes' own builders, filling light stand-ins of the message classes, written by the
         # CDR encoder (the bytes rclpy writes, zero padding: test_cdr.py); about 5x cheaper per
         # message than building rclpy messages and serialize_message (scripts/bench_sweep.py)
-        light = {cls.__name__: light_type(cls) for cls in (Time, PlantState, Imu, JointState, TiltEstimate,
-                                                            WheelTorque, ControllerStatus, RiderTorque, Clock, Header)}
-        types = SimpleNamespace(**light)
+        types = light_types(Time, PlantState, Imu, JointState, TiltEstimate, WheelTorque, ControllerStatus,
+                            RiderTorque, Clock, Header)
         self.build = SimpleNamespace(
             status=partial(controller_messages.status_message, types=types),
             torque=partial(controller_messages.torque_message, types=types),
@@ -43,7 +42,7 @@ class BagOut:
             encoder=partial(estimator_messages.encoder_message, types=types),
             raw_imu=partial(estimator_messages.imu_message_builder, types=types),
             state=partial(plant_messages.state_message, types=types),
-            rider=light["RiderTorque"], clock=light["Clock"], header=light["Header"])
+            rider=types.RiderTorque, clock=types.Clock, header=types.Header)
         self.serialize = serialize
         self.csv = StateCsvWriter(g.plant_cfg.record_csv, flush_rows=False) if g.plant_cfg.record_csv else None
         self.bag, self.topics = bag_writer, set()

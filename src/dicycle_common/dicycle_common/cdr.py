@@ -18,6 +18,7 @@ import functools
 import importlib
 import re
 import struct
+from types import SimpleNamespace
 
 ENCAPSULATION = b"\x00\x01\x00\x00"          # CDR, little endian, no options
 
@@ -325,6 +326,11 @@ def deserialize(data, cls):
 
 
 _LIGHT: dict = {}
+
+
+def light_types(*classes):
+    """The light stand-ins of message classes, by class name (a builder's `types`)."""
+    return SimpleNamespace(**{cls.__name__: light_type(cls) for cls in classes})
 
 
 def _unknown_fields(cls):

@@ -11,14 +11,7 @@ a foreign node) sees standard CDR.
 """
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 from . import cdr
-
-
-def light_types(*classes) -> SimpleNamespace:
-    """The light stand-ins (cdr.light_type) of message classes, by class name: a builder's `types`."""
-    return SimpleNamespace(**{cls.__name__: cdr.light_type(cls) for cls in classes})
 
 
 def subscribe_cdr(node, msg_type, topic: str, callback, qos):

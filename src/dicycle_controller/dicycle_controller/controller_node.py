@@ -27,7 +27,8 @@ from dicycle_common.errors import ParameterError
 from dicycle_common.controller_states import BALANCED
 from dicycle_common.pairing import StampPairing
 from dicycle_common.ros_params import declare_from_table, package_defaults
-from dicycle_common.wire import light_types, publish_cdr, subscribe_cdr
+from dicycle_common.cdr import light_types
+from dicycle_common.wire import publish_cdr, subscribe_cdr
 from rcl_interfaces.msg import SetParametersResult
 from dicycle_common.node_main import node_main
 from rclpy.node import Node

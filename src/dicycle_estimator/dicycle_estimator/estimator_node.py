@@ -25,7 +25,8 @@ from sensor_msgs.msg import Imu, JointState
 from dicycle_common.output_gate import OutputGate, parse_wait_readers
 from dicycle_common.pairing import StampPairing
 from dicycle_common.ros_params import declare_from_table, refuse_live_changes
-from dicycle_common.wire import light_types, publish_cdr, subscribe_cdr
+from dicycle_common.cdr import light_types
+from dicycle_common.wire import publish_cdr, subscribe_cdr
 
 from .config import ESTIMATOR_PARAMETERS, SENSOR_PARAMETERS, EstimatorConfig
 from .defaults import node_defaults

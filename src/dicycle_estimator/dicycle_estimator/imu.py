@@ -36,7 +36,7 @@ class LowPassChannel:
         self.h = period
         self.a = math.exp(-period / self.tc)
         self.scalar = np.ndim(sigma) == 0
-        self.floats = self.scalar or isinstance(sigma, (list, tuple))
+        self.lists = not self.scalar and isinstance(sigma, (list, tuple))
         self.sigma = float(sigma) if self.scalar else np.asarray(sigma, dtype=float)
         self._shape = None if self.scalar else self.sigma.shape
         self.rng = rng
@@ -45,13 +45,13 @@ class LowPassChannel:
         self._hold = 1.0 - self.a
         self._ramp = self.h - self.tc * (1.0 - self.a)
         self._drive = self.sigma * math.sqrt(1.0 - self.a ** 2)
-        if self.floats and not self.scalar:
+        if self.lists:
             self.noise, self._drive = self.noise.tolist(), self._drive.tolist()
         self.y = None
         self.u = None
 
     def step(self, u):
-        if self.floats and not self.scalar:
+        if self.lists:
             return self._step_list([float(v) for v in u])
         u = float(u) if self.scalar else np.asarray(u, dtype=float)
         if self.y is None:

@@ -20,8 +20,8 @@ from sensor_msgs.msg import Imu, JointState
 
 from dicycle_common.output_gate import OutputGate
 from dicycle_common.ros_params import declare_from_table, refuse_live_changes
-from dicycle_common.wire import light_types, subscribe_cdr
-from dicycle_common.cdr import serialize
+from dicycle_common.cdr import light_types, serialize
+from dicycle_common.wire import subscribe_cdr
 
 from .config import IMU_PARAMETERS, SENSOR_PARAMETERS, ImuNodeConfig
 from .defaults import node_defaults

@@ -17,15 +17,16 @@ ROS_TYPES = SimpleNamespace(Imu=Imu, JointState=JointState, TiltEstimate=TiltEst
 
 
 def imu_covariances(accel_var, rate_var) -> tuple:
-    """(linear_acceleration_covariance, angular_velocity_covariance) of a raw Imu, row-major lists:
+    """(linear_acceleration_covariance, angular_velocity_covariance) of a raw Imu, row-major tuples
+    (every message of a builder holds the same ones, so none may change them):
     the accelerometer's per-axis variances [(m/s^2)^2] (one or three) and the pitch gyro's
     [(rad/s)^2] on the diagonals, UNMEASURED_RATE_VARIANCE for the gyro axes there are not."""
     vx, vy, vz = np.broadcast_to(np.asarray(accel_var, dtype=float), 3).tolist()
-    return ([vx, 0.0, 0.0, 0.0, vy, 0.0, 0.0, 0.0, vz],
-            [UNMEASURED_RATE_VARIANCE, 0.0, 0.0, 0.0, float(rate_var), 0.0, 0.0, 0.0, UNMEASURED_RATE_VARIANCE])
+    return ((vx, 0.0, 0.0, 0.0, vy, 0.0, 0.0, 0.0, vz),
+            (UNMEASURED_RATE_VARIANCE, 0.0, 0.0, 0.0, float(rate_var), 0.0, 0.0, 0.0, UNMEASURED_RATE_VARIANCE))
 
 
-NO_ORIENTATION = [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # REP-145 / Imu.msg: no orientation estimate
+NO_ORIENTATION = (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # REP-145 / Imu.msg: no orientation estimate
 
 
 def imu_message_builder(frame_id: str, accel_var, rate_var, types=ROS_TYPES):

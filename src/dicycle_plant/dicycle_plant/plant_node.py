@@ -32,7 +32,8 @@ from .params import ParameterError
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from .simulation import SimulationError
 from dicycle_common.summary import StateCsvWriter
-from dicycle_common.wire import light_types, publish_cdr, subscribe_cdr
+from dicycle_common.cdr import light_types
+from dicycle_common.wire import publish_cdr, subscribe_cdr
 from .loop import arrival_segments
 from .verdict import Deadlines, RunRecord, deadline_line
 
