@@ -53,6 +53,7 @@ EXIT_CODES = {"balanced": 0, "fell": 3, "safe-stopped": 4, "stalled": 5, "node d
               "bad parameters": 2, "internal error": 1, "stopped by signal": 130}
 STOP_GRACE = 5.0        # s: SIGINT, then SIGKILL, at a normal end
 FAULT_GRACE = 1.0       # s: the same after a fault (the run must end within 2 s of it)
+KILL_LOOK = 0.2         # s between SIGUSR1 (a node prints its stacks) and SIGKILL
 
 
 @dataclass(frozen=True)
@@ -322,6 +323,7 @@ class Child:
     proc: subprocess.Popen
     log: object
     code: int | None = None
+    killed: bool = False       # still there `grace` s after SIGINT: SIGKILL
 
 
 @dataclass
@@ -361,7 +363,8 @@ def die_with_launcher(sig: int):
 
 def stop_children(children, grace: float = STOP_GRACE):
     """SIGINT every node, the recorder last (it drains what the others still sent), SIGKILL
-    what is left after `grace` seconds."""
+    what is left after `grace` seconds, SIGUSR1 first (a node prints its threads' Python
+    stacks to its log: stop_watch.py)."""
     first = [c for c in children if c.spec.name != "recorder"]
     last = [c for c in children if c.spec.name == "recorder"]
     _stop(first, grace)
@@ -377,6 +380,12 @@ def _stop(children, grace):
         try:
             c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
+            c.killed = True
+            c.proc.send_signal(signal.SIGUSR1)
+            try:
+                c.proc.wait(timeout=KILL_LOOK)
+            except subprocess.TimeoutExpired:
+                pass
             os.killpg(c.proc.pid, signal.SIGKILL)
             c.proc.wait(timeout=5.0)
         c.code = c.proc.returncode
@@ -562,6 +571,21 @@ def start_up_timeline(launcher: dict, plant: dict) -> dict:
     return spans
 
 
+def stop_problems(children) -> dict:
+    """{node: what went wrong as it stopped}: killed after the grace, or its stop watchdog's
+    report (a teardown or a stop past its limit); {} when every node stopped cleanly."""
+    from dicycle_common.stop_watch import watchdog_lines
+    problems = {}
+    for c in children:
+        lines = watchdog_lines(c.log.name)
+        if c.killed:
+            lines.append("did not end after SIGINT: killed with SIGKILL (its Python stacks are in "
+                         f"{os.path.basename(c.log.name)})")
+        if lines:
+            problems[c.spec.name] = lines
+    return problems
+
+
 def run_label(args, default: str = "graph") -> str:
     """A run folder's name after what the command line changed: 'rider=G_k3=30.0_bump' for
     -p plant.rider:=G -p controller.k3:=30.0 -p plant.terrain:=bump; `default` when nothing."""
@@ -584,6 +608,7 @@ def run_summary(run_dir: str, outcome: Outcome, nodes, wall: float, stop: Stop, 
                "network": args.network,
                "wall_time_s": wall, "signal": stop.signal,
                "children": {c.spec.name: c.code for c in stop.children},
+               "stop_problems": stop_problems(stop.children),
                "argv": sys.argv[1:] if argv is None else argv, "plant": outcome.plant}
     summary["timeline_s"] = start_up_timeline(stop.timeline, (outcome.plant or {}).get("wall_timeline") or {})
     csv_path = os.path.join(run_dir, "state.csv")
@@ -793,6 +818,9 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
         print(f"[graph] {deadline_line(outcome.plant['deadlines'])}", flush=True)
     for note in (outcome.plant or {}).get("notes", []):
         print(f"[graph] note: {note}", flush=True)
+    for name, lines in summary["stop_problems"].items():
+        for line in lines:
+            print(f"[graph] warning: {name}: {line}", flush=True)
     print(f"[graph] verdict: {outcome.line} (exit code {outcome.exit_code})", flush=True)
     return outcome.exit_code
 

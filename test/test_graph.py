@@ -250,4 +250,6 @@ def test_the_start_up_breakdown_adds_up_and_every_node_is_gone_soon_after_the_ve
     assert sum(t[k] for k in up) == pytest.approx(t["start_up"], abs=2e-3)
     assert sum(t[k] for k in down) == pytest.approx(t["shutdown"], abs=2e-3)
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert set(summary["children"].values()) == {0}     # every node ended normally (fast exit included)
+    logs = {n: (tmp_path / f"{n}.log").read_text() for n, c in summary["children"].items() if c != 0}
+    # every node ended normally (fast exit included); if not, the failure shows what its stop watch saw
+    assert set(summary["children"].values()) == {0}, (summary["stop_problems"], logs)

@@ -136,7 +136,8 @@ def drained(node: RecorderNode, stop) -> bool:
     return now - max(stop.at, node.last_write) > DRAIN or now - stop.at > DRAIN_MAX
 
 
-main = node_main(RecorderNode, "recorder", until=drained, stop_at_once=False, close=RecorderNode.close)
+main = node_main(RecorderNode, "recorder", until=drained, stop_at_once=False, close=RecorderNode.close,
+                 stop_limit=None)     # its bag is closed however long that takes (DRAIN_MAX, then close)
 
 
 if __name__ == "__main__":
