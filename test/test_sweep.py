@@ -129,6 +129,44 @@ def recorded_keys(path: Path) -> dict:
     return found
 
 
+def group_members(pgid: int) -> dict:
+    """{pid: command line} of the live processes in process group `pgid` [Linux /proc]."""
+    members = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                cmdline = fh.read().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            members[int(entry)] = cmdline
+    return members
+
+
+def kill_group_but_its_resource_tracker(pgid: int) -> None:
+    """SIGKILL every process of the group except multiprocessing's resource tracker, which a
+    crashed driver leaves behind: it sees its pipe close and unlinks the semaphores the
+    LocalCluster made (/dev/shm/sem.mp-*; killed with the rest, it leaked 6 a run)."""
+    members = group_members(pgid)
+    trackers = [pid for pid, cmd in members.items() if "resource_tracker" in cmd]
+    for pid in members:
+        if pid not in trackers:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + 30
+    while trackers and time.monotonic() < deadline:     # it exits once every user is gone
+        trackers = [pid for pid in trackers if pid in group_members(pgid)]
+        time.sleep(0.05)
+    for pid in trackers:
+        os.kill(pid, signal.SIGKILL)
+
+
 def test_a_killed_sweep_resumes_losing_and_repeating_nothing(tmp_path):
     spec = write_spec(tmp_path, {**SPEC, "duration": 8.0})
     out = tmp_path / "r.parquet"
@@ -142,7 +180,7 @@ def test_a_killed_sweep_resumes_losing_and_repeating_nothing(tmp_path):
             break
         except subprocess.TimeoutExpired:
             pass
-    os.killpg(proc.pid, signal.SIGKILL)           # the driver and its workers, mid-sweep
+    kill_group_but_its_resource_tracker(proc.pid)     # the driver and its workers, mid-sweep
     proc.wait(timeout=30)
     before = recorded_keys(out)
     assert 5 <= len(before) < 20, proc.stdout.read()
