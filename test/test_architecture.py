@@ -16,7 +16,7 @@ PURE = {
                        "stop_watch"),
     "dicycle_plant": ("params", "equations", "terrain", "model", "linear", "simulation", "rider",
                       "loop", "verdict", "config", "messages"),
-    "dicycle_estimator": ("sensors", "imu", "mount", "kalman", "filterpy_kalman", "complementary", "tracker",
+    "dicycle_estimator": ("sensors", "imu", "mount", "kalman", "filterpy_kalman", "complementary", "tracker", "backlog",
                           "config", "defaults", "messages"),
     "dicycle_controller": ("law", "supervisor", "controller", "scripted", "profiles", "controller_config",
                            "ground_truth_run", "messages"),

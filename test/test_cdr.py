@@ -284,3 +284,15 @@ def test_a_raw_subscription_drops_bytes_that_do_not_decode_with_a_warning():
     light = cdr.light_type(WheelTorque)(torque=2.0)
     assert publish_cdr(pub, light) == pub.data == cdr.serialize(light)
     assert deserialize_message(pub.data, WheelTorque) == WheelTorque(torque=2.0)
+
+
+def test_header_stamp_reads_the_stamp_of_rclpy_bytes_without_decoding():
+    from dicycle_common.cdr import header_stamp
+    for cls in (PlantState, Imu):
+        msg = cls()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = -3, 999_999_999
+        msg.header.frame_id = "x"
+        data = serialize_message(msg)
+        assert header_stamp(data) == (-3, 999_999_999)
+        assert header_stamp(data[:11]) is None                       # too short for a stamp
+        assert header_stamp(b"\x00\x00" + data[2:]) is None          # big-endian CDR: not read

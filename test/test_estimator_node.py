@@ -188,3 +188,53 @@ def test_nan_and_backward_stamps_are_dropped_counted_and_reset(tmp_path):
     assert node.tilts[21].filter_name == "complementary"
     text = log.read_text()
     assert "dropped an Imu sample: non-finite" in text and "filter reset" in text
+
+
+def varied_state(k):
+    """State k of a made-up swing (every field the rider IMU reads varies)."""
+    msg = PlantState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * PERIOD_NS, 1_000_000_000)
+    t = 0.01 * k
+    msg.pitch, msg.pitch_rate, msg.pitch_accel = 0.05 * math.sin(6 * t), 0.3 * math.cos(6 * t), -1.8 * math.sin(6 * t)
+    msg.rider_angle, msg.rider_angle_rate = 0.02 * math.sin(7 * t), 0.14 * math.cos(7 * t)
+    msg.rider_angle_accel, msg.x_ddot, msg.z_ddot, msg.phi = -0.98 * math.sin(7 * t), 0.4 * math.cos(3 * t), 0.0, 2 * t
+    return msg
+
+
+def test_states_that_waited_for_a_reader_give_the_same_samples_as_states_sampled_at_once():
+    """The imu node keeps states as bytes while nothing reads it and samples them when a reader
+    comes (backlog.py): the samples the reader gets are, bit for bit, those of sampling every
+    state as it came. The node runs in this process, fed its states' bytes in order."""
+    from dicycle_estimator.config import ImuNodeConfig
+    from dicycle_estimator.defaults import node_defaults
+    from dicycle_estimator.imu import SensorHead
+    from dicycle_estimator.imu_node import ImuNode
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+    params = {"seed": 7, "mount": "rider", "publish_encoder": False, "frame_id": "rider_imu"}
+    ns_ = f"/backlog_{os.getpid()}"
+    imu = ImuNode(namespace=ns_, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    reader = Node("imu_reader", namespace=ns_)
+    samples = {}
+    try:
+        for k in range(40):                         # nobody reads imu/data_raw
+            imu._on_state(serialize_message(varied_state(k)))
+        assert imu.published == 0 and len(imu.backlog.items) == 40 and imu.backlog.sampled == 0
+        reader.create_subscription(Imu, "imu/data_raw", lambda m: samples.__setitem__(ns(m.header.stamp), m), QOS)
+        assert spin_until(reader, lambda: imu.pub.get_subscription_count() >= 1, timeout=30.0)
+        imu._on_state(serialize_message(varied_state(39)))      # a re-sent state: its sample again
+        for k in range(40, 70):
+            imu._on_state(serialize_message(varied_state(k)))
+        assert imu.backlog.sampled == 70 and imu.published == 31
+        assert spin_until(reader, lambda: 69 * PERIOD_NS in samples, timeout=30.0)
+    finally:
+        reader.destroy_node()
+        imu.destroy_node()
+    head = SensorHead(*(lambda c: (c.imu, c.mount, c.encoder))(
+        ImuNodeConfig.from_values({**node_defaults("sensors.yaml", "imu.yaml"), **params})))
+    expected = {k * PERIOD_NS: head.sample(varied_state(k))[:2] for k in range(70)}
+    assert set(samples) == {k * PERIOD_NS for k in range(39, 70)}
+    for stamp, msg in samples.items():
+        accel, rate = expected[stamp]
+        a = msg.linear_acceleration
+        assert (a.x, a.y, a.z, msg.angular_velocity.y) == (*accel, rate), stamp

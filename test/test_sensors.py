@@ -295,3 +295,59 @@ def test_the_adc_conversion_on_floats_gives_the_bits_of_round_then_clip(lsb, top
     for value, want in zip(values.tolist(), expect):
         got = _convert_float(value, lsb, top)
         assert isinstance(got, float) and np.float64(got).view(np.int64) == want.view(np.int64), value
+
+
+# ---- the backlog of unread states (backlog.py) ---------------------------------------------
+
+def _swing_states(n, seed):
+    from types import SimpleNamespace
+    rng = np.random.default_rng(seed)
+    return [SimpleNamespace(**_state(x_ddot=float(a), pitch=float(p), pitch_rate=float(r), pitch_accel=float(q),
+                                     rider_angle=float(b), rider_angle_rate=float(c), rider_angle_accel=float(d)),
+                            phi=0.01 * k)
+            for k, (a, p, r, q, b, c, d) in enumerate(rng.normal(0.0, 0.2, (n, 7)))]
+
+
+def _head(seed):
+    from dicycle_estimator.imu import SensorHead
+    return SensorHead(ImuConfig(seed=seed), Mount("rider", 0.15), WheelEncoder())
+
+
+@pytest.mark.parametrize("seed, limit", [(1, 500), (2, 7), (3, 1)])
+def test_a_backlog_samples_the_same_bits_as_sampling_each_state_at_once(seed, limit):
+    from dicycle_estimator.backlog import Backlog
+    states = _swing_states(300, seed)
+    at_once = _head(seed)
+    expected = [at_once.sample(s) for s in states]
+    later = _head(seed)
+    backlog = Backlog(later.sample, limit=limit)
+    drains = np.random.default_rng(seed + 10).random(len(states)) < 0.05     # a reader now and then
+    got = {}
+    for k, (state, drain) in enumerate(zip(states, drains)):
+        backlog.add(state)
+        assert len(backlog.items) < limit                   # bounded: at most limit - 1 wait
+        if drain:
+            got[k] = backlog.drain()
+    got[len(states) - 1] = backlog.drain()
+    assert backlog.sampled == len(states) and got
+    for k, sample in got.items():
+        assert sample == expected[k], k
+    assert later.imu._rng.bit_generator.state == at_once.imu._rng.bit_generator.state
+
+
+def test_a_backlog_samples_nothing_until_drained_or_full():
+    from dicycle_estimator.backlog import Backlog
+    calls = []
+    backlog = Backlog(lambda item: calls.append(item) or (None if item == "bad" else item.upper()), limit=4)
+    for item in ("a", "b", "c"):
+        backlog.add(item)
+    assert calls == [] and backlog.drain() == "C" and calls == ["a", "b", "c"]
+    assert backlog.drain() == "C" and calls == ["a", "b", "c"]          # nothing waits: the last result
+    for item in ("d", "bad"):
+        backlog.add(item)
+    assert backlog.drain() is None                                       # the newest could not be sampled
+    for item in "efgh":
+        backlog.add(item)
+    assert calls[-4:] == list("efgh") and backlog.items == [] and backlog.last == "H"   # full: sampled
+    with pytest.raises(ValueError, match="limit"):
+        Backlog(str, limit=0)

@@ -308,6 +308,18 @@ class Decoder:
         return msg
 
 
+_STAMP = struct.Struct("<iI")
+
+
+def header_stamp(data) -> tuple[int, int] | None:
+    """(sec, nanosec) of a message that starts with a std_msgs/Header, read from its CDR bytes
+    without decoding the rest (the first two fields after the encapsulation header); None when
+    the bytes are not little-endian CDR or too short to hold a stamp."""
+    if len(data) < 12 or data[:2] != ENCAPSULATION[:2]:
+        return None
+    return _STAMP.unpack_from(data, 4)
+
+
 _DECODERS: dict = {}
 
 

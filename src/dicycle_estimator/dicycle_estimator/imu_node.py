@@ -7,6 +7,8 @@ Publishes   imu/data_raw (sensor_msgs/Imu, reliable: it serves sensor-data (best
 
 One sample per plant state, stamped with the state's stamp. A re-sent state (the lockstep
 plant waiting for a torque) is answered with the same sample again, not a new noise draw.
+While no reader is matched, states wait unsampled, as bytes (backlog.py), and are sampled in
+order when a reader appears or LIMIT of them wait: the samples are the same.
 """
 from __future__ import annotations
 
@@ -20,11 +22,11 @@ from sensor_msgs.msg import Imu, JointState
 
 from dicycle_common.output_gate import OutputGate
 from dicycle_common.ros_params import declare_from_table, refuse_live_changes
-from dicycle_common.cdr import light_types, serialize
-from dicycle_common.wire import subscribe_cdr
+from dicycle_common.cdr import CdrError, decoder, header_stamp, light_types, serialize
 
 from .config import IMU_PARAMETERS, SENSOR_PARAMETERS, ImuNodeConfig
 from .defaults import node_defaults
+from .backlog import Backlog
 from .imu import SensorHead
 from .messages import encoder_message, imu_message_builder
 from .sensors import SensorError
@@ -46,29 +48,52 @@ class ImuNode(Node):
                         if self.cfg.publish_encoder else None)
         # subscribes to state (the plant's start gate counts it) once its outputs have their readers
         self.gate = OutputGate(self, self.cfg.wait_readers, {"imu/data_raw": self.pub, "wheel_encoder": self.enc_pub},
-                               lambda: subscribe_cdr(self, PlantState, "state", self._on_state, reliable))
+                               lambda: self.create_subscription(PlantState, "state", self._on_state, reliable,
+                                                                raw=True))
         # the loop's messages go out as CDR bytes of light messages (dicycle_common.wire)
         self.types = light_types(Imu, JointState)
         self.build_imu = imu_message_builder(self.cfg.frame_id, self.accel_var, self.rate_var, self.types)
-        self._last_stamp = self._last_sample = self._last_msgs = None
+        self._decode = decoder(PlantState).decode
+        self.backlog = Backlog(self._sample)
+        self._last_stamp = None           # of the newest state taken [(sec, nanosec)]
+        self._last_sample = self._last_msgs = None
         self.published = 0
         self.get_logger().info(
             f"imu on the {self.cfg.mount.body} at {self.cfg.mount.distance:g} m, seed {self.cfg.imu.seed}, "
             f"{self.cfg.imu.rate:g} Hz, frame_id {self.cfg.frame_id}")
 
-    def _on_state(self, state: PlantState):
-        stamp = (state.header.stamp.sec, state.header.stamp.nanosec)
-        if stamp == self._last_stamp:
-            self._publish()
+    def _on_state(self, data: bytes):
+        """A state's CDR bytes: kept for sampling; sampled now, and published, if a reader waits."""
+        stamp = header_stamp(data)
+        if stamp is None:
+            self._sample(data)            # says why the bytes are no PlantState
             return
+        if stamp != self._last_stamp:     # a re-sent state is answered with its sample again
+            self._last_stamp = stamp
+            self.backlog.add(data)
+        if self._readers():
+            if self.backlog.drain() is not None:
+                self._publish()
+
+    def _sample(self, data: bytes):
+        """Sample one state (bytes); the sample, or None (the node warns and publishes nothing)."""
         try:
+            state = self._decode(data)
             accel, gyro, angle, speed = self.head.sample(state)
+        except CdrError as err:
+            self.get_logger().warn(f"state: dropped a message that is not PlantState CDR: {err}",
+                                   throttle_duration_sec=1.0)
+            return None
         except SensorError as err:
+            stamp = (state.header.stamp.sec, state.header.stamp.nanosec)
             self.get_logger().warn(f"state at {stamp} not sampled: {err}", throttle_duration_sec=1.0)
-            return
-        self._last_stamp, self._last_sample, self._last_msgs = stamp, (state.header.stamp, accel, gyro, angle,
-                                                                        speed), None
-        self._publish()
+            return None
+        self._last_sample, self._last_msgs = (state.header.stamp, accel, gyro, angle, speed), None
+        return self._last_sample
+
+    def _readers(self) -> bool:
+        return bool(self.pub.get_subscription_count() or
+                    (self.enc_pub is not None and self.enc_pub.get_subscription_count()))
 
     def _messages(self):
         """(Imu, JointState or None) of the last sample as CDR bytes, built once, when a reader
@@ -81,8 +106,7 @@ class ImuNode(Node):
         return self._last_msgs
 
     def _publish(self):
-        # every state is sampled (the noise streams stay the same), built and published only for
-        # readers (the rider's Imu has none in the default graph)
+        # built and published only for readers (the rider's Imu has none in the default graph)
         if self.enc_pub is not None and self.enc_pub.get_subscription_count():
             self.enc_pub.publish(self._messages()[1])
         if self.pub.get_subscription_count():
