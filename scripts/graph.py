@@ -480,6 +480,38 @@ def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict, priority: 
     return Outcome(result["verdict"], result["verdict_line"], result)
 
 
+DRAIN_LIMIT = 0.3       # s: the single-process graph's spin after the run, at most
+
+
+def drain(executor, nodes, stop: Stop, limit: float = DRAIN_LIMIT) -> None:
+    """Spin until every message the nodes sent is taken: each publisher's reliable readers have
+    acknowledged what it sent, and then two spins in a row take nothing. In one process DDS
+    delivers a message into its readers as it is published, so that takes a few spins (it was
+    0.3 s of spinning, 16 s of a 105-run warm protocol on 2 jobs); at most `limit` s. An
+    executor that does not count its takes (rclpy's own) spins the whole `limit`, and so does a
+    spin that the LeanExecutor hands to rclpy's implementation."""
+    from rclpy.duration import Duration
+    end = time.monotonic() + limit
+    idle, lean = 0, True
+    while stop.signal is None and idle < 2:
+        left = end - time.monotonic()
+        if left <= 0.0:
+            return
+        if not hasattr(executor, "taken"):
+            executor.spin_once(timeout_sec=min(left, 0.05))
+            continue
+        for node in nodes:
+            for pub in node.publishers:
+                left = end - time.monotonic()
+                if left <= 0.0 or not pub.wait_for_all_acked(Duration(seconds=left)):
+                    return
+        taken, waits = executor.taken, executor.waits
+        executor.spin_once(timeout_sec=0.0 if lean else min(left, 0.02))
+        # idle: its own path waited (not rclpy's, which it hands futures and clients) and took nothing
+        lean = executor.waits > waits
+        idle = idle + 1 if lean and executor.taken == taken else 0
+
+
 def run_single_process(nodes, params_file, run_dir, stop: Stop, priority: int | None = None) -> Outcome:
     import importlib
 
@@ -506,9 +538,7 @@ def run_single_process(nodes, params_file, run_dir, stop: Stop, priority: int | 
         plant = instances[0]
         while rclpy.ok() and stop.signal is None and not plant.done:
             executor.spin_once(timeout_sec=0.1)
-        drain_end = time.monotonic() + 0.3          # let the last period's messages reach the recorder
-        while stop.signal is None and time.monotonic() < drain_end:
-            executor.spin_once(timeout_sec=0.05)
+        drain(executor, instances, stop)            # the last period's messages reach the recorder
         if stop.signal is not None:
             return Outcome("stopped by signal", f"stopped by signal {stop.signal}")
         if not plant.failed:

@@ -238,3 +238,34 @@ def test_the_slow_poll_plan_of_a_wait(now, due, timeout, has_slow, expect):
     assert got.poll_slow is expect[0]
     assert got.due == pytest.approx(expect[1])
     assert (got.timeout_sec is None) if expect[2] is None else got.timeout_sec == pytest.approx(expect[2])
+
+
+@pytest.mark.parametrize("kind", [LeanExecutor, SingleThreadedExecutor])
+def test_the_single_process_drain_takes_every_message_of_a_chain_still_in_flight(context, kind):
+    """graph.drain after a run: a burst published, and republished by a second node on the same
+    executor, is all taken by the third; the LeanExecutor gets there in a few waits (rclpy's
+    own executor spins the whole limit)."""
+    import graph
+    nodes = [Node(f"drain_{i}", context=context) for i in range(3)]
+    executor = kind(context=context)
+    for n in nodes:
+        executor.add_node(n)
+    out = nodes[0].create_publisher(Int32, "drain_a", RELIABLE)
+    relay = nodes[1].create_publisher(Int32, "drain_b", RELIABLE)
+    nodes[1].create_subscription(Int32, "drain_a", relay.publish, RELIABLE)
+    got = []
+    nodes[2].create_subscription(Int32, "drain_b", lambda m: got.append(m.data), RELIABLE)
+    matched = lambda: out.get_subscription_count() == 1 and relay.get_subscription_count() == 1   # noqa: E731
+    deadline = time.monotonic() + 10.0
+    while not matched() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+    assert matched()
+    for i in range(200):
+        out.publish(Int32(data=i))
+    waits = getattr(executor, "waits", 0)
+    graph.drain(executor, nodes, graph.Stop(), limit=10.0 if kind is LeanExecutor else 3.0)
+    assert got == list(range(200))
+    if kind is LeanExecutor:
+        assert executor.waits - waits < 400           # it stopped once nothing waited, not at the limit
+    for n in nodes:
+        n.destroy_node()

@@ -72,6 +72,8 @@ class LeanExecutor(SingleThreadedExecutor):
         self._wait_set = None
         self._coroutine = {}
         self._slow_due = 0.0             # when services and events are waited on next [monotonic s]
+        self.taken = 0                   # messages taken by its own path (a drain sees when none wait),
+        self.waits = 0                   # in this many waits of its own path
 
     def wake(self) -> None:
         self._plan = None
@@ -145,6 +147,7 @@ class LeanExecutor(SingleThreadedExecutor):
             return None
         if not self._context.ok():
             raise ExternalShutdownException()
+        self.waits += 1
         self._dispatch(plan, wait_set, poll_slow)
         return None
 
@@ -226,6 +229,7 @@ class LeanExecutor(SingleThreadedExecutor):
             return
         if taken is None:
             return
+        self.taken += 1
         if sub._callback_type is Subscription.CallbackType.MessageOnly:
             self._call(sub.callback, taken[0])
         else:
