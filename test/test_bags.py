@@ -416,3 +416,58 @@ def test_a_recorder_starved_for_350_periods_loses_nothing(tmp_path):
     for topic in ("/state", "/clock", "/imu/data_raw", "/rider/imu/data_raw", "/wheel_encoder", "/tilt",
                   "/imu/data", "/wheel_torque"):
         assert set(stamps[topic]) == periods, (topic, len(periods - set(stamps[topic])))
+
+
+def test_the_recorder_ends_its_drain_once_its_publishers_are_gone_and_not_before(tmp_path):
+    """recorder_node.drained after a stop: DRAIN_GONE of quiet is enough once every publisher it
+    recorded from has left; a recorder that got nothing yet, or whose publisher is still there,
+    waits the full DRAIN."""
+    import time
+
+    from dicycle_analysis import recorder_node as rec
+    from dicycle_common.node_main import StopRequest
+    from dicycle_msgs.msg import ControllerStatus
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        ns_ = f"/drain_{os.getpid()}"
+        recorder = rec.RecorderNode(namespace=ns_, context=context, parameter_overrides=[
+            Parameter("bag_path", value=str(tmp_path / "bag")), Parameter("topics", value="/controller_status")])
+        def drained():
+            """drained() just after a stop and a quiet of 2 DRAIN_GONE (< DRAIN) since the last write."""
+            stop = StopRequest()
+            stop.at = recorder.last_write = time.monotonic() - 2 * rec.DRAIN_GONE
+            return rec.drained(recorder, stop)
+
+        # no publisher and nothing recorded yet: maybe still matching, so not gone
+        assert not recorder.publishers_gone() and not drained()
+        source = Node("status_source", namespace=ns_, context=context)
+        pub = source.create_publisher(ControllerStatus, "controller_status", QoSProfile(depth=50,
+                                      reliability=ReliabilityPolicy.RELIABLE))
+        sub = recorder.subscriptions_by_topic["/controller_status"]
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(recorder)
+        executor.add_node(source)
+
+        def spin_until_true(condition, timeout=20.0):
+            deadline = time.monotonic() + timeout
+            while not condition() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.02)
+            return condition()
+
+        assert spin_until_true(lambda: sub.get_publisher_count() == 1 and pub.get_subscription_count() == 1)
+        assert not drained()
+        for _ in range(20):
+            pub.publish(ControllerStatus())
+        assert spin_until_true(lambda: recorder.bag.counts["/controller_status"] == 20)
+        assert not drained()                                        # its publisher is still there
+        executor.remove_node(source)
+        source.destroy_node()
+        assert spin_until_true(lambda: sub.get_publisher_count() == 0)
+        assert recorder.publishers_gone() and drained()
+        recorder.close()
+        recorder.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

@@ -30,6 +30,7 @@ from .bags import BEST_EFFORT_TOPICS, DICYCLE_TOPICS, BagError, BagWriter
 
 DRAIN = 0.3   # after a stop signal, close once nothing arrived for this long [s]
 DRAIN_MAX = 2.0   # ... or this long after the signal, whatever still arrives [s]
+DRAIN_GONE = 0.05  # ... or this long once no recorded topic has a publisher left [s]
 
 PARAMETERS = {
     "bag_path": (str, "", "folder of the new bag (must not exist)", None, None),
@@ -71,6 +72,7 @@ class RecorderNode(Node):
             raise ParameterError(str(err)) from err
         self.closed = False
         self.last_write = time.monotonic()
+        self.wrote = False                  # a message arrived: some publisher was matched
         best_effort = {t.strip() for t in v["best_effort_topics"].split(",") if t.strip()}
         self.wait_topics = [t.strip() for t in v["wait_topics"].split(",") if t.strip()]
         unknown = [t for t in self.wait_topics + sorted(best_effort) if t not in wanted]
@@ -116,7 +118,14 @@ class RecorderNode(Node):
             if not self.closed:
                 self.bag.write(topic, raw)
                 self.last_write = time.monotonic()
+                self.wrote = True
         return write
+
+    def publishers_gone(self) -> bool:
+        """Publishers were here (a message arrived) and no recorded topic has one left (and none
+        waits to be subscribed). A recorder that got nothing yet may still be matching: not gone."""
+        return self.wrote and not self._deferred and all(sub.get_publisher_count() == 0
+                                                         for sub in self.subscriptions_by_topic.values())
 
     def close(self):
         if not self.closed:
@@ -129,11 +138,16 @@ class RecorderNode(Node):
 def drained(node: RecorderNode, stop) -> bool:
     """After SIGINT/SIGTERM the recorder goes on until nothing arrived for DRAIN s, then ends
     (and closes the bag); at most DRAIN_MAX s, for a graph that goes on publishing (Ctrl-C on
-    `dicycle bag record` of a live graph)."""
+    `dicycle bag record` of a live graph). When every recorded topic has lost its publishers
+    (the launcher stops the recorder after every other node has exited), nothing more can come:
+    DRAIN_GONE s of quiet then do (0.3 s of each recorded run's shutdown before)."""
     if not stop:
         return False
     now = time.monotonic()
-    return now - max(stop.at, node.last_write) > DRAIN or now - stop.at > DRAIN_MAX
+    quiet = now - max(stop.at, node.last_write)
+    if quiet > DRAIN or now - stop.at > DRAIN_MAX:
+        return True
+    return quiet > DRAIN_GONE and node.publishers_gone()
 
 
 main = node_main(RecorderNode, "recorder", until=drained, stop_at_once=False, close=RecorderNode.close,
