@@ -313,14 +313,14 @@ def _head(seed):
     return SensorHead(ImuConfig(seed=seed), Mount("rider", 0.15), WheelEncoder())
 
 
-@pytest.mark.parametrize("seed, limit", [(1, 500), (2, 7), (3, 1)])
-def test_a_backlog_samples_the_same_bits_as_sampling_each_state_at_once(seed, limit):
+@pytest.mark.parametrize("seed, limit, chunk", [(1, 500, 100), (2, 7, 3), (3, 1, 1), (4, 20, 20)])
+def test_a_backlog_samples_the_same_bits_as_sampling_each_state_at_once(seed, limit, chunk):
     from dicycle_estimator.backlog import Backlog
     states = _swing_states(300, seed)
     at_once = _head(seed)
     expected = [at_once.sample(s) for s in states]
     later = _head(seed)
-    backlog = Backlog(later.sample, limit=limit)
+    backlog = Backlog(later.sample, limit=limit, chunk=chunk)
     drains = np.random.default_rng(seed + 10).random(len(states)) < 0.05     # a reader now and then
     got = {}
     for k, (state, drain) in enumerate(zip(states, drains)):
@@ -349,5 +349,12 @@ def test_a_backlog_samples_nothing_until_drained_or_full():
     for item in "efgh":
         backlog.add(item)
     assert calls[-4:] == list("efgh") and backlog.items == [] and backlog.last == "H"   # full: sampled
+    chunked = Backlog(lambda item: calls.append(item) or item, limit=4, chunk=3)
+    for item in "ijkl":
+        chunked.add(item)
+    assert calls[-3:] == list("ijk") and chunked.items == ["l"]          # full: the oldest 3 only
+    assert chunked.drain() == "l" and calls[-1] == "l"
     with pytest.raises(ValueError, match="limit"):
         Backlog(str, limit=0)
+    with pytest.raises(ValueError, match="chunk"):
+        Backlog(str, limit=4, chunk=5)
