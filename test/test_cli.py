@@ -235,3 +235,23 @@ def test_run_is_the_graph_launcher_and_scripts_dicycle_needs_no_sourcing(tmp_pat
     assert wrapped.returncode == 1 and "not a rosbag2 bag" in wrapped.stderr, wrapped.stderr
     usage = cli("topic", check=False)
     assert usage.returncode == 2 and "usage: dicycle topic" in usage.stderr
+
+
+def test_discovery_is_settled_only_when_the_endpoint_counts_are_too():
+    """graph_signature changes when a second reader joins a topic already seen: discovery that
+    watched only names and types once settled before the IMUs' readers of /state were seen."""
+    from dicycle_cli.graph_verbs import graph_signature
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = Node("signature_probe", context=context)
+        node.create_publisher(String, "/signature_topic", 10)
+        before = graph_signature(node)
+        node.create_subscription(String, "/signature_topic", lambda _m: None, 10)
+        after = graph_signature(node)
+        assert before[1] == after[1]                         # the same topics and types
+        assert ("/signature_topic", 1, 0) in before[2] and ("/signature_topic", 1, 1) in after[2]
+        assert before != after
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)

@@ -29,6 +29,17 @@ def qualified(name: str) -> str:
     return name if name.startswith("/") else "/" + name
 
 
+def graph_signature(node) -> tuple:
+    """What discovery has seen so far: the nodes, the topics with their types and their
+    publisher and subscriber counts, the services. The counts matter: a second reader of a topic
+    already seen changes nothing else (CI once printed "Subscription count: 1" for /state, which
+    three nodes read, after the topics had gone quiet)."""
+    topics = sorted((n, tuple(t)) for n, t in node.get_topic_names_and_types())
+    return (tuple(sorted(node.get_node_names_and_namespaces())), tuple(topics),
+            tuple((n, node.count_publishers(n), node.count_subscribers(n)) for n, _ in topics),
+            tuple(sorted((n, tuple(t)) for n, t in node.get_service_names_and_types())))
+
+
 class GraphNode:
     """A hidden node (its name starts with '_', as ros2cli's) that has waited for discovery."""
 
@@ -38,8 +49,8 @@ class GraphNode:
         self.discover(spin_time)
 
     def discover(self, spin_time: float) -> None:
-        """Spin at least DISCOVERY_MIN, then until the graph (nodes, topics and services) has not
-        grown for DISCOVERY_QUIET, holds a node besides this one, every endpoint seen belongs to
+        """Spin at least DISCOVERY_MIN, then until the graph (graph_signature: nodes, topics and
+        their endpoint counts, services) has not changed for DISCOVERY_QUIET, holds a node besides this one, every endpoint seen belongs to
         a node seen and every node seen has a service seen; at most spin_time. Measured here:
         the other participants answer 0.2-0.7 s after start, then all within 0.3 s. Services
         count too: under load (the full suite) a service list once missed the plant's parameter
@@ -48,9 +59,7 @@ class GraphNode:
         seen = None
         while time.monotonic() - start < spin_time:
             rclpy.spin_once(self.node, timeout_sec=0.02)
-            now = (tuple(sorted(self.node.get_node_names_and_namespaces())),
-                   tuple(sorted((n, tuple(t)) for n, t in self.node.get_topic_names_and_types())),
-                   tuple(sorted((n, tuple(t)) for n, t in self.node.get_service_names_and_types())))
+            now = graph_signature(self.node)
             t = time.monotonic()
             if now != seen:
                 seen, last_change = now, t
