@@ -135,3 +135,20 @@ def test_the_run_verdict_by_the_controller_states_behind_its_commands(states, ve
     out = dict(outputs(0.0), contact_x=0.0)
     assert record.judge_period(out, loop_with().params, 0.8, 12.0, True, 12.0)
     assert record.verdict.kind == verdict
+
+
+@pytest.mark.parametrize("latencies, window, expected", [
+    ([], 1000, (math.nan, math.nan, 0)),
+    ([0.002], 1000, (2.0, 2.0, 1)),
+    ([0.001, 0.003, 0.002], 1000, (2.0, 2.98, 3)),
+    ([0.5] * 10 + [0.001, 0.003, 0.002], 3, (2.0, 2.98, 3)),       # only the latest 3: the old 0.5 s ones drop out
+])
+def test_the_live_latency_figures_are_over_the_latest_window(latencies, window, expected):
+    from collections import deque
+
+    from dicycle_plant.verdict import live_latency
+    for kind in (list, lambda v: deque(v, maxlen=100_000)):          # the plant keeps a deque
+        median, p99, count = live_latency(kind(latencies), window)
+        assert count == expected[2]
+        for got, want in ((median, expected[0]), (p99, expected[1])):
+            assert (math.isnan(got) and math.isnan(want)) or got == pytest.approx(want, abs=1e-12)

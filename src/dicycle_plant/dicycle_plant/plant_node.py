@@ -35,7 +35,7 @@ from dicycle_common.summary import StateCsvWriter
 from dicycle_common.cdr import light_types
 from dicycle_common.wire import publish_cdr, subscribe_cdr
 from .loop import arrival_segments
-from .verdict import Deadlines, RunRecord, deadline_line
+from .verdict import Deadlines, RunRecord, deadline_line, live_latency
 
 IMPORTED = time.monotonic()   # CLOCK_MONOTONIC is one clock for every process: the launcher's timeline uses it
 
@@ -340,20 +340,20 @@ class PlantNode(Node):
             level = DiagnosticStatus.WARN
         if self.failed or (self.verdict is not None and self.verdict.kind != "balanced"):
             level = DiagnosticStatus.ERROR
-        d = self.deadlines.summary() if not self.lockstep else None
+        dl = self.deadlines if not self.lockstep else None
+        median, p99, count = live_latency(self.latencies)
         pairs = [("sim_time_s", f"{sim_t:.3f}"), ("real_time_factor", f"{sim_t / wall:.3f}" if wall else "nan"),
                  ("verdict", self.verdict.line if self.verdict else "running"),
                  ("accepted_wheel_torque", c.wheel.accepted), ("accepted_rider_torque", c.rider.accepted)]
         pairs += [(f"rejected_wheel_torque_{k}", v) for k, v in c.wheel.rejected.items()]
         pairs += [(f"rejected_rider_torque_{k}", v) for k, v in c.rider.rejected.items()]
         pairs += [("wheel_torque_timeouts", c.wheel_timeouts), ("rider_torque_timeouts", c.rider_timeouts),
-                  ("torque_latency_median_ms", f"{np.median(self.latencies) * 1e3:.3f}" if self.latencies else "nan"),
-                  ("torque_latency_p99_ms",
-                   f"{np.percentile(self.latencies, 99) * 1e3:.3f}" if self.latencies else "nan")]
-        if d:
-            pairs += [("periods", d["periods"]), ("periods_on_time", d["on_time"]), ("periods_late", d["late"]),
-                      ("periods_missed", d["missed"]),
-                      ("lateness_max_ms", f"{d['lateness']['max_ms']:.3f}" if d["late"] else "nan")]
+                  ("torque_latency_median_ms", f"{median:.3f}"), ("torque_latency_p99_ms", f"{p99:.3f}"),
+                  ("torque_latency_over", f"the last {count} answers")]
+        if dl:
+            pairs += [("periods", dl.periods), ("periods_on_time", dl.on_time), ("periods_late", dl.late),
+                      ("periods_missed", dl.missed),
+                      ("lateness_max_ms", f"{max(dl.lateness) * 1e3:.3f}" if dl.late else "nan")]
         status = DiagnosticStatus(
             level=level, name="dicycle plant", hardware_id=self.get_fully_qualified_name(),
             message=self.failed or (self.verdict.line if self.verdict else "running"),
