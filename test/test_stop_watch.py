@@ -13,8 +13,8 @@ READY = "ready"
 PRELUDE = """
 import os, signal, sys, threading, time
 from dicycle_common.stop_watch import StopWatch
-stopped = []
-signal.signal(signal.SIGINT, lambda *_: stopped.append(time.monotonic()))
+stopped = threading.Event()        # set by SIGINT; the scripts wait on it (bounded), not in a sleep loop
+signal.signal(signal.SIGINT, lambda *_: stopped.set())
 """
 
 
@@ -97,15 +97,16 @@ def test_a_teardown_that_holds_the_gil_is_ended_by_faulthandlers_thread():
 
 def test_a_node_that_stops_in_time_ends_with_its_own_code_and_no_report():
     proc = start(f"""
-        watch = StopWatch("fine", stop_limit=2.0, teardown_limit=2.0).start()
+        watch = StopWatch("fine", stop_limit=1.0, teardown_limit=1.0).start()
         watch.phase("spin")
         print("{READY}", flush=True)
-        while not stopped:
-            time.sleep(0.01)
+        assert stopped.wait(30)
         watch.teardown(0)
         watch.finish()
         assert signal.set_wakeup_fd(-1) == -1         # the wake-up fd was given back
-        time.sleep(2.5)                               # past both limits: nothing fires after finish()
+        # nothing may fire after finish(): the absence needs the limits (and faulthandler's
+        # backstop, 1 s later) to pass, so this one wait is on time itself
+        time.sleep(1.0 + 1.2)
         sys.exit(5)
     """)
     wait_ready(proc)
@@ -118,12 +119,11 @@ def test_a_node_that_stops_in_time_ends_with_its_own_code_and_no_report():
 def test_no_stop_limit_lets_the_work_run_on_after_the_signal():
     """The recorder's case: it drains and closes its bag however long that takes."""
     proc = start(f"""
-        watch = StopWatch("recorder", stop_limit=None, teardown_limit=2.0).start()
+        watch = StopWatch("recorder", stop_limit=None, teardown_limit=0.3).start()
         watch.phase("close")
         print("{READY}", flush=True)
-        while not stopped:
-            time.sleep(0.01)
-        time.sleep(1.5)                               # a long close
+        assert stopped.wait(30)
+        time.sleep(1.0)                               # the close's work, longer than any limit set
         watch.teardown(0)
         watch.finish()
         print("closed", flush=True)
@@ -139,8 +139,7 @@ def test_sigusr1_prints_the_stacks_and_the_process_goes_on():
         watch = StopWatch("looked_at").start()
         def working():
             print("{READY}", flush=True)
-            while not stopped:
-                time.sleep(0.01)
+            assert stopped.wait(30)
         working()
         watch.teardown(0)
         watch.finish()
@@ -177,7 +176,7 @@ def test_the_launcher_kills_a_node_deaf_to_sigint_after_its_stacks_and_says_so(t
             threading.Event().wait()
         deaf_to_sigint()
     """)
-    fine = PRELUDE + f"print('{READY}', flush=True)\nwhile not stopped:\n    time.sleep(0.01)\n"
+    fine = PRELUDE + f"print('{READY}', flush=True)\nstopped.wait(30)\n"
     children = []
     for name, code in (("deaf", deaf), ("fine", fine)):
         log = open(tmp_path / f"{name}.log", "w+", encoding="utf-8")

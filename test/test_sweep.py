@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import socket
 import subprocess
@@ -159,12 +160,16 @@ def kill_group_but_its_resource_tracker(pgid: int) -> None:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
-    deadline = time.monotonic() + 30
-    while trackers and time.monotonic() < deadline:     # it exits once every user is gone
-        trackers = [pid for pid in trackers if pid in group_members(pgid)]
-        time.sleep(0.05)
-    for pid in trackers:
-        os.kill(pid, signal.SIGKILL)
+    for pid in trackers:                      # it exits once every user is gone: wait on its pidfd
+        try:
+            fd = os.pidfd_open(pid)
+        except ProcessLookupError:
+            continue
+        try:
+            if not select.select([fd], [], [], 30.0)[0]:
+                os.kill(pid, signal.SIGKILL)
+        finally:
+            os.close(fd)
 
 
 def test_a_killed_sweep_resumes_losing_and_repeating_nothing(tmp_path):

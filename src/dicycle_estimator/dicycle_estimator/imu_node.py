@@ -71,9 +71,10 @@ class ImuNode(Node):
         if stamp != self._last_stamp:     # a re-sent state is answered with its sample again
             self._last_stamp = stamp
             self.backlog.add(data)
-        if self._readers():
-            if self.backlog.drain() is not None:
-                self._publish()
+        imu_readers = self.pub.get_subscription_count()
+        encoder_readers = self.enc_pub.get_subscription_count() if self.enc_pub is not None else 0
+        if (imu_readers or encoder_readers) and self.backlog.drain() is not None:
+            self._publish(imu_readers, encoder_readers)
 
     def _sample(self, data: bytes):
         """Sample one state (bytes); the sample, or None (the node warns and publishes nothing)."""
@@ -91,10 +92,6 @@ class ImuNode(Node):
         self._last_sample, self._last_msgs = (state.header.stamp, accel, gyro, angle, speed), None
         return self._last_sample
 
-    def _readers(self) -> bool:
-        return bool(self.pub.get_subscription_count() or
-                    (self.enc_pub is not None and self.enc_pub.get_subscription_count()))
-
     def _messages(self):
         """(Imu, JointState or None) of the last sample as CDR bytes, built once, when a reader
         first wants them."""
@@ -105,11 +102,11 @@ class ImuNode(Node):
                                if self.enc_pub is not None else None)
         return self._last_msgs
 
-    def _publish(self):
+    def _publish(self, imu_readers: int, encoder_readers: int):
         # built and published only for readers (the rider's Imu has none in the default graph)
-        if self.enc_pub is not None and self.enc_pub.get_subscription_count():
+        if encoder_readers:
             self.enc_pub.publish(self._messages()[1])
-        if self.pub.get_subscription_count():
+        if imu_readers:
             self.pub.publish(self._messages()[0])
             self.published += 1
 
