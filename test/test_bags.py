@@ -393,22 +393,25 @@ def test_the_player_refuses_a_bag_whose_messages_do_not_deserialise(tmp_path):
     assert "published" not in text
 
 
-def test_a_recorder_starved_for_350_periods_loses_nothing(tmp_path):
-    """The recorder stopped (SIGSTOP, as a process starved of CPU) while the lockstep loop runs
-    350 periods on: once it runs again, every period of every loop topic is in the bag, because
-    the writers keep that much history for it (dicycle_common.qos.OUTPUT_DEPTH)."""
+@pytest.mark.parametrize("starved", ["recorder", "rider_imu"])
+def test_a_node_off_the_loop_starved_for_350_periods_loses_nothing(tmp_path, starved):
+    """The recorder, or the rider's IMU (which the loop does not wait for), stopped (SIGSTOP, as
+    a process starved of CPU) while the lockstep loop runs 350 periods on: once it runs again,
+    every period of every loop topic is in the bag, because the writers keep that much history
+    and the off-loop readers queue that much (dicycle_common.qos.OUTPUT_DEPTH). A rider IMU that
+    lost a state would also draw the rest of its noise out of step."""
     import signal as sig
     from ros_helpers import finish, graph_process, wait_for_rows
     from graph import state_rows
     run, bag = tmp_path / "run", tmp_path / "run" / "bag"
     proc = graph_process(run, "--duration", "8", "--seed", "4", "--record", str(bag))
     wait_for_rows(proc, run, 100, timeout=120)
-    recorder = json.loads((run / "pids.json").read_text())["recorder"]
-    os.kill(recorder, sig.SIGSTOP)
+    pid = json.loads((run / "pids.json").read_text())[starved]
+    os.kill(pid, sig.SIGSTOP)
     try:
         wait_for_rows(proc, run, state_rows(run) + 350, timeout=120)
     finally:
-        os.kill(recorder, sig.SIGCONT)
+        os.kill(pid, sig.SIGCONT)
     code, out = finish(proc, 180)
     assert code == 0, out
     periods = set(range(0, 801 * 10_000_000, 10_000_000))

@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 
 from dicycle_msgs.msg import PlantState
-from dicycle_common.qos import reliable_input, reliable_output
+from dicycle_common.qos import off_loop_input, reliable_output
 from dicycle_common.node_main import node_main
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
@@ -42,7 +42,8 @@ class ImuNode(Node):
         self.accel_var = self.cfg.imu.accel_variance()
         self.rate_var = self.cfg.imu.gyro_variance()
         refuse_live_changes(self, "imu parameters {names} are fixed; restart the node")
-        reliable = reliable_input()
+        # the frame IMU's output is waited for, the rider's is not: both queue what the plant keeps
+        reliable = off_loop_input()
         self.pub = self.create_publisher(Imu, "imu/data_raw", reliable_output())
         self.enc_pub = (self.create_publisher(JointState, "wheel_encoder", reliable_output())
                         if self.cfg.publish_encoder else None)
