@@ -83,6 +83,11 @@ def test_a_lockstep_recording_holds_every_period_on_every_topic_with_its_metadat
     assert meta["custom_data"]["scenario"] == "unit" and meta["custom_data"]["seed"] == 4
     assert meta["custom_data"]["parameters"]["plant"]["duration"] == pytest.approx(3.0)
     assert meta["custom_data"]["code_version"] not in ("", "unknown")
+    # what did the arithmetic (results differ across BLAS kernels): in the bag and in summary.json
+    from dicycle_common.numerics import numerics
+    from dicycle_analysis.bags import custom_data
+    assert custom_data(bag)["dicycle_result"]["plant"]["numerics"] == numerics()
+    assert json.loads((run / "summary.json").read_text())["plant"]["numerics"] == numerics()
 
 
 def test_the_bag_is_read_by_mcap_and_rosbags_without_the_projects_reader(recorded):

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dicycle_common.controller_states import ACTIVE, SAFE, state_name
+from dicycle_common.numerics import numerics
 
 EXIT_CODES = {"balanced": 0, "fell": 3, "safe-stopped": 4, "stalled": 5, "node died": 6}
 ACTIVE_STATES = ACTIVE        # BALANCING, PUSHBACK, REDUCED
@@ -242,4 +243,5 @@ class RunRecord:
                                             "max_ms": lat[-1] if lat else None}, "lateness": None}
         else:
             out["deadlines"] = deadlines
+        out["numerics"] = numerics()     # what did the arithmetic: results differ across BLAS kernels
         return out
