@@ -64,4 +64,8 @@ def test_each_howto_block_runs_as_written(block, shared_tmp):
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, f"{block}\nexit {out.returncode}\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}"
     for text in expected:
-        assert text in out.stdout, f"the README says the block prints {text!r}; it printed:\n{out.stdout[-3000:]}"
+        if text not in out.stdout:
+            from dicycle_common.numerics import numerics
+            raise AssertionError(f"the README says the block prints {text!r}; it printed:\n{out.stdout[-3000:]}\n"
+                                 f"(if only digits differ: this machine's arithmetic is {numerics()}, and the README's "
+                                 "is the machine of its date: docs/reproducibility.md)")
