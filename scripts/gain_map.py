@@ -44,6 +44,19 @@ def load(path):
     return table.to_pylist()
 
 
+def kernels_note(rows) -> str:
+    """Which BLAS kernels computed the rows (docs/reproducibility.md): rows of unlike kernels
+    differ in their last digits, so a map that mixes them says so."""
+    counts = defaultdict(int)
+    for r in rows:
+        counts[r.get("blas_core") or "unknown"] += 1
+    listed = ", ".join(f"{core} ({n} runs)" for core, n in sorted(counts.items()))
+    if len(counts) == 1:
+        return f"Arithmetic: OpenBLAS kernel {listed}."
+    return (f"**Arithmetic: {len(counts)} OpenBLAS kernels** ({listed}): workers on unlike CPUs. Rows of "
+            "different kernels differ in their last digits (docs/reproducibility.md).")
+
+
 def cells(rows):
     """{(k1, k3): {"freq": mean over clear balanced repeats, "tilt": mean peak tilt, "fell": any,
     "n": repeats, "clear": count}} of one subject and condition."""
@@ -167,7 +180,8 @@ def main(argv=None) -> int:
              f"From `{args.results}` ({len(rows)} runs); k = {k:g} N·m/A. Nonlinear edge: the smallest k1' whose "
              "runs balanced (every repeat) at that k3' (balanced means: no fall within the run's duration, which a "
              "slowly growing swing can still give). Linear edges: the corrected simplified-model bound "
-             "(k4 = 0) and the linearised loop that runs (closed_loop, with k4, seat and rider delay).", ""]
+             "(k4 = 0) and the linearised loop that runs (closed_loop, with k4, seat and rider delay).", "",
+             kernels_note(rows), ""]
     for (subject, condition), rs in sorted(groups.items()):
         grid = cells(rs)
         repeats = max(c["n"] for c in grid.values())

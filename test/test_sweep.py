@@ -214,3 +214,34 @@ def test_a_run_that_fails_is_a_row_with_its_error_and_the_schema_is_fixed(tmp_pa
                                                 "bool_": "bool"}[kind], name
     assert str(schema.field("estimator.filter").type) == "string"
     assert str(schema.field("controller.k1").type) == "double"
+
+
+def test_rows_name_their_blas_kernel_and_the_gain_map_says_when_kernels_are_mixed(tmp_path):
+    """scripts/gain_map.py on a 2 x 2 (k1, k3) sweep: a figure and a table per subject and
+    condition, and a line naming the OpenBLAS kernel that computed the rows; a results file
+    whose rows come from two kernels (workers on unlike CPUs) says so (docs/reproducibility.md)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from dicycle_common.numerics import numerics
+    spec = write_spec(tmp_path, {"subjects": ["A"], "conditions": ["forward_bump"], "repeats": [1],
+                                 "duration": 3.0, "grid": {"controller.k1": [150, 600], "controller.k3": [2, 40]}})
+    results = tmp_path / "g.parquet"
+    sweep(spec, "--out", results, "--workers", "1")
+    got = rows(results)
+    core = numerics()["blas_core"]
+    assert len(got) == 4 and {r["blas_core"] for r in got} == {core}
+    gain_map = [sys.executable, os.path.join(ROOT, "scripts", "gain_map.py")]
+    out = subprocess.run([*gain_map, str(results), "--out", str(tmp_path / "map")], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert (tmp_path / "map" / "gain_map_A_forward_bump.png").stat().st_size > 10_000
+    table = (tmp_path / "map" / "gain_map.md").read_text()
+    assert "## A, forward_bump" in table and "| k3' [N·m·s/rad] | nonlinear edge k1' |" in table
+    assert f"Arithmetic: OpenBLAS kernel {core} (4 runs)." in table
+    got[0]["blas_core"] = "SkylakeX" if core != "SkylakeX" else "Haswell"
+    mixed = tmp_path / "mixed.parquet"
+    pq.write_table(pa.Table.from_pylist(got, schema=pq.read_schema(next(results.glob("part-*.parquet")))), mixed)
+    out = subprocess.run([*gain_map, str(mixed), "--out", str(tmp_path / "map2")], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "**Arithmetic: 2 OpenBLAS kernels**" in (tmp_path / "map2" / "gain_map.md").read_text()

@@ -36,7 +36,8 @@ from .engine import run
 
 SETTLE_BAND_DEG = 0.5
 BASE_COLUMNS = (   # name, pyarrow type name
-    ("key", "string"), ("code_version", "string"), ("subject", "string"), ("condition", "string"),
+    ("key", "string"), ("code_version", "string"), ("blas_core", "string"), ("subject", "string"),
+    ("condition", "string"),
     ("repeat", "int64"), ("seed", "int64"), ("duration_s", "float64"), ("params_json", "string"),
     ("verdict", "string"), ("exit_code", "int64"), ("error", "string"),
     ("swing_frequency_hz", "float64"), ("swing_confidence", "float64"), ("clear_swing", "bool_"),
@@ -123,8 +124,11 @@ def run_key(inputs: dict, code_version: str) -> str:
 def run_row(inputs: dict, doc: dict | None, key: str, code_version: str, seed: int,
             build_error: str = "") -> dict:
     """Run one document in the batch engine and measure it; every failure is a row."""
+    from dicycle_common.numerics import numerics
     row = {name: None for name, _ in BASE_COLUMNS}
-    row.update(key=key, code_version=code_version, subject=inputs["subject"], condition=inputs["condition"],
+    # the worker's BLAS kernel: a cluster of unlike CPUs gives rows whose last digits differ
+    row.update(key=key, code_version=code_version, blas_core=numerics()["blas_core"] or "unknown",
+               subject=inputs["subject"], condition=inputs["condition"],
                repeat=int(inputs["repeat"]), seed=int(seed), params_json=json.dumps(inputs["set"], sort_keys=True),
                error="", clear_swing=False)
     row.update({name: float(value) if isinstance(value, int) and not isinstance(value, bool) else value
