@@ -30,8 +30,10 @@ def ros():
     rclpy.try_shutdown()
 
 
-def swing_bag(path, seconds=40.0, freq=F_SWING, amplitude=0.02, scenario="forward_bump", parameters=True):
-    """A bag of TiltEstimate (and PlantState) of a known swing, 100 Hz, with rider metadata."""
+def swing_bag(path, seconds=40.0, freq=F_SWING, amplitude=0.02, scenario="forward_bump", parameters=True,
+              blas_core=None):
+    """A bag of TiltEstimate (and PlantState) of a known swing, 100 Hz, with rider metadata (and
+    a recorded result computed with OpenBLAS kernel `blas_core`, when given)."""
     store = dicycle_typestore()
     from rosbags.typesys.stores.ros2_jazzy import builtin_interfaces__msg__Time as Time
     from rosbags.typesys.stores.ros2_jazzy import std_msgs__msg__Header as Header
@@ -39,6 +41,9 @@ def swing_bag(path, seconds=40.0, freq=F_SWING, amplitude=0.02, scenario="forwar
     meta = {"scenario": scenario, "subject": "B", "repeat": 1, "seed": 9}
     if parameters:
         meta["parameters"] = {"plant": {"rider": "B"}, "controller": {"k1": 340.0, "k3": 40.0}}
+    if blas_core:
+        meta["dicycle_result"] = {"verdict": "balanced", "verdict_line": "balanced", "plant": {"numerics": {
+            "numpy": "2.4.6", "blas": "scipy-openblas 0.3.31.188.0", "blas_core": blas_core, "cpu": "test CPU"}}}
     with BagWriter(path, "mcap", meta, typestore=store) as bag:
         bag.add_topic("/tilt", "dicycle_msgs/msg/TiltEstimate")
         for k in range(int(seconds * 100)):
@@ -131,8 +136,8 @@ def test_without_recorded_parameters_the_live_node_and_the_report_print_no_margi
 def test_report_folder_of_a_protocol_like_folder(tmp_path):
     folder = tmp_path / "proto"
     folder.mkdir()
-    swing_bag(folder / "B_forward_bump_r1" / "bag")
-    swing_bag(folder / "B_rapid_stop_r1" / "bag", freq=0.881, scenario="rapid_stop")
+    swing_bag(folder / "B_forward_bump_r1" / "bag", blas_core="Haswell")
+    swing_bag(folder / "B_rapid_stop_r1" / "bag", freq=0.881, scenario="rapid_stop", blas_core="SkylakeX")
     (folder / "broken").mkdir()
     (folder / "broken" / "bag").mkdir()
     (folder / "broken" / "bag" / "metadata.yaml").write_text("not: [a bag")
@@ -148,12 +153,23 @@ def test_report_folder_of_a_protocol_like_folder(tmp_path):
     md = (tmp_path / "report" / "report.md").read_text()
     assert "1.076-1.174" in md and "0.881" in md and "printed vs corrected" in md
     assert "(fig9_10_spectra_rapid_stop.png)" in md                # report.md links each figure
+    assert "**The runs were computed with 2 kinds of arithmetic**" in md and "kernel SkylakeX" in md
+    assert {r["numerics"]["blas_core"] for r in report["runs"]} == {"Haswell", "SkylakeX"}
     cells = report["swing_cells"]
     assert cells["rapid_stop"]["B"]["mean_hz"] == pytest.approx(0.881, abs=0.01)
     assert cells["rapid_stop"]["B"]["n"] == 1 and cells["rapid_stop"]["B"]["balanced"] == 1
     for name in ("fig8_tilt_range.png", "fig9_10_spectra_forward_bump.png", "fig9_10_spectra_rapid_stop.png",
                  "fig11_14_parameter_regions.png", "fig12_13_response.png"):
         assert (tmp_path / "report" / name).stat().st_size > 10_000, name
+
+
+def test_the_report_names_the_arithmetic_of_its_runs():
+    from dicycle_analysis.report import arithmetic_line
+    haswell = {"numerics": {"blas_core": "Haswell", "blas": "scipy-openblas 0.3.31", "numpy": "2.4.6", "cpu": "X"}}
+    assert arithmetic_line([haswell, haswell]) == ("Arithmetic of the runs: OpenBLAS kernel Haswell "
+                                                   "(scipy-openblas 0.3.31, numpy 2.4.6, X): 2 runs.")
+    line = arithmetic_line([haswell, {"numerics": None}])          # a real vehicle's bag beside it
+    assert not line.startswith("**") and "not recorded" in line and "1 run;" in line
 
 
 def test_bad_and_empty_bags_get_a_clear_error(tmp_path):

@@ -228,6 +228,7 @@ def analyse_bag(path, typestore=None, options=DEFAULT_OPTIONS, window=None, coll
            "imu_axes": imu_axes, "imu_axes_from": None if imu_axes is None else (
                "given" if options.axes else "gravity over the first samples (auto)"),
            "verdict": result.get("verdict"), "verdict_line": result.get("verdict_line"),
+           "numerics": (result.get("plant") or {}).get("numerics") if isinstance(result.get("plant"), dict) else None,
            "sources": {}, "band_hz": [options.f_min, options.f_max], "notes": [damage] if damage else [],
            "damage": damage,
            "window_s": None if window is None else [float(window[0]), float(window[1])]}
@@ -474,8 +475,23 @@ def _json(v):
     raise TypeError(type(v))
 
 
+def arithmetic_line(runs) -> str:
+    """Which BLAS kernels computed the runs, from their bags (docs/reproducibility.md)."""
+    counts = {}
+    for r in runs:
+        n = r.get("numerics") or {}
+        name = (f"OpenBLAS kernel {n.get('blas_core')} ({n.get('blas')}, numpy {n.get('numpy')}, {n.get('cpu')})"
+                if n else "not recorded (a real vehicle's bag, or one older than the record)")
+        counts[name] = counts.get(name, 0) + 1
+    listed = "; ".join(f"{name}: {k} run{'s' if k > 1 else ''}" for name, k in sorted(counts.items()))
+    if len({name for name in counts if not name.startswith("not recorded")}) > 1:
+        return (f"**The runs were computed with {len(counts)} kinds of arithmetic** ({listed}): runs of "
+                "different BLAS kernels differ in their last digits (docs/reproducibility.md).")
+    return f"Arithmetic of the runs: {listed}."
+
+
 def markdown(runs, errors, cells, include_failed=False, figures=()) -> str:
-    lines = ["# Swing frequency and resonance report", ""]
+    lines = ["# Swing frequency and resonance report", "", arithmetic_line(runs), ""]
     failed = [r for r in runs if not counts_in_averages(r)]
     if failed:
         lines += [f"**{len(failed)} of {len(runs)} runs did not end balanced** and are "
