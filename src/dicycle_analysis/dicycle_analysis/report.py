@@ -228,7 +228,7 @@ def analyse_bag(path, typestore=None, options=DEFAULT_OPTIONS, window=None, coll
            "imu_axes": imu_axes, "imu_axes_from": None if imu_axes is None else (
                "given" if options.axes else "gravity over the first samples (auto)"),
            "verdict": result.get("verdict"), "verdict_line": result.get("verdict_line"),
-           "numerics": (result.get("plant") or {}).get("numerics") if isinstance(result.get("plant"), dict) else None,
+           "numerics": result["plant"].get("numerics") if isinstance(result.get("plant"), dict) else None,
            "sources": {}, "band_hz": [options.f_min, options.f_max], "notes": [damage] if damage else [],
            "damage": damage,
            "window_s": None if window is None else [float(window[0]), float(window[1])]}

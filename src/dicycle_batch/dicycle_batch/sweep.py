@@ -31,6 +31,7 @@ import math
 import time
 
 import numpy as np
+from dicycle_common.numerics import numerics
 
 from .engine import run
 
@@ -124,7 +125,6 @@ def run_key(inputs: dict, code_version: str) -> str:
 def run_row(inputs: dict, doc: dict | None, key: str, code_version: str, seed: int,
             build_error: str = "") -> dict:
     """Run one document in the batch engine and measure it; every failure is a row."""
-    from dicycle_common.numerics import numerics
     row = {name: None for name, _ in BASE_COLUMNS}
     # the worker's BLAS kernel: a cluster of unlike CPUs gives rows whose last digits differ
     row.update(key=key, code_version=code_version, blas_core=numerics()["blas_core"] or "unknown",

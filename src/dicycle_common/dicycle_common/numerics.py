@@ -57,17 +57,13 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
-@functools.lru_cache(maxsize=1)
-def _numerics() -> tuple:
-    return tuple(_measure().items())
-
-
 def numerics() -> dict:
     """{numpy, blas, blas_core, cpu, machine}: what a run's arithmetic ran on (looked up once
-    per process: 5 ms)."""
-    return dict(_numerics())
+    per process: 5 ms; a copy each call)."""
+    return dict(_measure())
 
 
+@functools.lru_cache(maxsize=1)
 def _measure() -> dict:
     import numpy
     blas = "unknown"
