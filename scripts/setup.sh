@@ -85,9 +85,14 @@ build_workspace() {
       --cmake-args -DPython3_EXECUTABLE="$VENV/bin/python" -DBUILD_TESTING=OFF \
       > "$ROOT/log/colcon-build.txt" 2>&1 || { tail -40 "$ROOT/log/colcon-build.txt" >&2; exit 1; }
   )
+  local plant_path="$ROOT/install/dicycle_plant/lib/python3.11/site-packages:$ROOT/install/dicycle_common/lib/python3.11/site-packages${PYTHONPATH:+:$PYTHONPATH}"
   log "compiling the plant's equations (numba) into their on-disk cache (first time: about 10 s)"
-  PYTHONPATH="$ROOT/install/dicycle_plant/lib/python3.11/site-packages:$ROOT/install/dicycle_common/lib/python3.11/site-packages${PYTHONPATH:+:$PYTHONPATH}" \
-    "$VENV/bin/python" -m dicycle_plant.equations
+  PYTHONPATH="$plant_path" "$VENV/bin/python" -m dicycle_plant.equations
+  # the same functions ahead of time, so that a plant starts without numba (compiled.py); without
+  # a C compiler the plant keeps numba's JIT, with the same numbers
+  log "compiling the plant's equations ahead of time (numba.pycc, about 10 s)"
+  PYTHONPATH="$plant_path" "$VENV/bin/python" -m dicycle_plant.compiled \
+    || log "WARNING: no ahead-of-time equations; each plant loads numba's JIT (about 0.6 s more start-up)"
   echo "$want" > "$stamp"
 }
 

@@ -14,8 +14,8 @@ SRC = Path(ROOT, "src")
 PURE = {
     "dicycle_common": ("errors", "defaults", "pairing", "summary", "controller_states", "realtime", "slow_poll", "cdr",
                        "stop_watch", "numerics"),
-    "dicycle_plant": ("params", "equations", "terrain", "model", "linear", "simulation", "rider",
-                      "loop", "verdict", "config", "messages"),
+    "dicycle_plant": ("params", "layout", "equations", "compiled", "terrain", "model", "linear", "simulation",
+                      "rider", "loop", "verdict", "config", "messages"),
     "dicycle_estimator": ("sensors", "imu", "mount", "kalman", "filterpy_kalman", "complementary", "tracker", "backlog",
                           "config", "defaults", "messages"),
     "dicycle_controller": ("law", "supervisor", "controller", "scripted", "profiles", "controller_config",
@@ -35,7 +35,7 @@ NODES = {
 }
 # what a module outside the plant may take from it: the physics (and, for the batch engine, the
 # PlantState conversion the plant node makes, so both build the same message)
-PLANT_PHYSICS = {"params", "equations", "terrain", "model", "linear", "simulation", "rider", "config",
+PLANT_PHYSICS = {"params", "layout", "equations", "compiled", "terrain", "model", "linear", "simulation", "rider", "config",
                  "loop", "verdict", "messages"}
 
 

@@ -1,16 +1,18 @@
 """The equations of motion and the terrain, written once (derivation: docs/derivation.md).
 
 Every equation of the plant lives here, as functions on float arrays that numba compiles and
-caches on disk (scripts/setup.sh compiles them once after a build). The same source runs as plain
-Python under ``NUMBA_DISABLE_JIT=1`` or through a function's ``.py_func``. model.py and terrain.py
-hold the parameter objects and call these functions; a sympy Lagrangian checks them in the tests.
+caches on disk (scripts/setup.sh compiles them once after a build, and compiles the plant's
+functions ahead of time too: compiled.py). The same source runs as plain Python under
+``NUMBA_DISABLE_JIT=1`` or through a function's ``.py_func``. model.py and terrain.py hold the
+parameter objects and call these functions; a sympy Lagrangian checks them in the tests.
 Why numba rather than hand-written C: the source stays Python, needs no compiler on the user's
-machine, and one control period of the full model (40 right-hand sides) takes microseconds
-instead of the 2.6 ms it took in plain Python.
+machine (the optional ahead-of-time module uses one where there is one), and one control period
+of the full model (40 right-hand sides) takes microseconds instead of 2.6 ms in plain Python.
 
 Arrays:
 * terrain T = [kind (0 flat, 1 bump), height H m, length L m, start m, exponent n];
-* full model P = FULL_PARAMETERS, simplified model P = SIMPLIFIED_PARAMETERS (SI units);
+* full model P = FULL_PARAMETERS, simplified model P = SIMPLIFIED_PARAMETERS (SI units; the
+  layouts live in layout.py, which needs no numba);
 * wheel path W[0:12] = cx, cz, dcx, dcz, ddcx, ddcz, roll, droll, h, h1, h2, h3 (wheel_path).
 
 For bodies with COM velocity v = J(q) q_dot and angular rate w = j(q) q_dot, Lagrange's
@@ -24,6 +26,8 @@ import sys
 
 import numpy as np
 from numba import njit
+
+from .layout import BUMP, FLAT, FULL_PARAMETERS, PATH_SIZE, SIMPLIFIED_PARAMETERS  # noqa: F401
 
 
 def _import_numba_arraymath_without_blas_probe() -> None:
@@ -46,13 +50,6 @@ def _import_numba_arraymath_without_blas_probe() -> None:
 
 _import_numba_arraymath_without_blas_probe()
 
-FULL_PARAMETERS = ("wheel_radius", "wheel_mass", "wheel_inertia", "frame_mass", "frame_com_height",
-                   "frame_com_angle", "frame_inertia", "seat_height", "seat_angle", "rider_mass",
-                   "rider_com_distance", "rider_inertia", "seat_stiffness", "seat_damping", "gravity")
-SIMPLIFIED_PARAMETERS = ("wheel_radius", "wheel_mass", "wheel_inertia", "mass", "com_height",
-                         "inertia", "gravity")
-FLAT, BUMP = 0.0, 1.0
-PATH_SIZE = 12
 # inline="always" on the small glue functions of the hot path: without it the compiled advance
 # ran 7-9 % slower than the earlier hand-inlined kernels (scripts/bench_plant.py --against)
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .layout import FULL_PARAMETERS, SIMPLIFIED_PARAMETERS
 from .params import GRAVITY, LumpedPendulum, RiderParams, VehicleParams
 from .terrain import FlatGround, WheelPath, packed_path
 
@@ -72,19 +73,19 @@ def _pack(params) -> np.ndarray:
                   "rider_mass": r.mass, "rider_com_distance": r.com_distance,
                   "rider_inertia": r.inertia, "seat_stiffness": r.seat_stiffness,
                   "seat_damping": r.seat_damping, "gravity": params.gravity}
-        names = _equations().FULL_PARAMETERS
+        names = FULL_PARAMETERS
     else:
         values = {**{k: getattr(params.pendulum, k) for k in ("wheel_radius", "wheel_mass",
                                                               "wheel_inertia", "mass", "com_height",
                                                               "inertia")},
                   "gravity": params.gravity}
-        names = _equations().SIMPLIFIED_PARAMETERS
+        names = SIMPLIFIED_PARAMETERS
     return np.array([float(values[name]) for name in names])
 
 
 def _equations():
-    from . import equations        # numba loads here, where the plant is evaluated
-    return equations
+    from .compiled import kernels  # machine code loads here, where the plant is evaluated
+    return kernels()
 
 
 def _radius(params) -> float:
@@ -92,7 +93,7 @@ def _radius(params) -> float:
 
 
 def _state(x) -> np.ndarray:
-    return np.asarray(x, dtype=float)
+    return np.ascontiguousarray(x, dtype=float)
 
 
 def wheel_path_at(x, params) -> np.ndarray:
@@ -103,7 +104,7 @@ def wheel_path_at(x, params) -> np.ndarray:
 def _accelerations(x, u, params):
     x = _state(x)
     w = wheel_path_at(x, params)
-    acc = _equations().accelerations(x, np.asarray(u, dtype=float), packed(params), w)
+    acc = _equations().accelerations(x, _state(u), packed(params), w)
     return [float(a) for a in acc], WheelPath.from_array(w)
 
 
@@ -121,20 +122,21 @@ def full_dynamics(t, x, u, params: FullModelParams):
     """x_dot of the full three-body model."""
     x = _state(x)
     eq = _equations()
-    return eq.full_rates(x, np.asarray(u, dtype=float), packed(params), wheel_path_at(x, params))
+    return eq.full_rates(x, _state(u), packed(params), wheel_path_at(x, params))
 
 
 def simplified_dynamics(t, x, u, params: SimplifiedModelParams):
     """x_dot of the simplified wheel + pendulum model."""
     x = _state(x)
     eq = _equations()
-    return eq.simplified_rates(x, np.asarray(u, dtype=float), packed(params), wheel_path_at(x, params))
+    return eq.simplified_rates(x, _state(u), packed(params), wheel_path_at(x, params))
 
 
 def mass_matrix(x, params) -> np.ndarray:
     """Generalised mass matrix M(q) [kg, kg·m, kg·m^2 entries]."""
+    from . import equations        # numba's JIT: the assemblies are not compiled ahead of time
     x = _state(x)
-    eq = _equations()
+    eq = equations
     assembly = eq.full_assembly if isinstance(params, FullModelParams) else eq.simplified_assembly
     return assembly(x, packed(params), wheel_path_at(x, params))[0]
 
@@ -158,6 +160,6 @@ def locked_rider_accelerations(x, u, p: FullModelParams):
     """[u_ddot, psi_ddot] of the full model with the rider locked to the frame (Theta = 0);
     x = [u, psi, u_dot, psi_dot, phi]."""
     x = _state(x)
-    acc = _equations().locked_rider_accelerations(x, np.asarray(u, dtype=float), packed(p),
+    acc = _equations().locked_rider_accelerations(x, _state(u), packed(p),
                                                   wheel_path_at(x, p))
     return [float(a) for a in acc]

@@ -22,6 +22,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from .compiled import describe
 from .config import PARAMETERS, PlantConfig
 from dicycle_common.qos import reliable_input, reliable_output
 from dicycle_common.node_main import node_main
@@ -93,7 +94,8 @@ class PlantNode(Node):
         self._start_when_matched()
         self.get_logger().info(
             f"plant: {self.cfg.model} model, rider {self.cfg.rider}, {self.cfg.terrain} ground, "
-            f"{self.cfg.mode}, physics {self.cfg.physics_rate:g} Hz, control {self.cfg.control_rate:g} Hz")
+            f"{self.cfg.mode}, physics {self.cfg.physics_rate:g} Hz, control {self.cfg.control_rate:g} Hz, "
+            f"equations {describe()}")
 
     @property
     def verdict(self):

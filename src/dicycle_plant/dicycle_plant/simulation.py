@@ -67,11 +67,11 @@ class Simulator:
         self._radius = params.vehicle.wheel_radius if self.full else params.pendulum.wheel_radius
         self.compiled = compiled and terrain is not None
         if self.compiled:
-            from . import equations          # numba loads only where a plant is simulated
-            self._equations = equations
-            self._advance = equations.advance
+            from .compiled import kernels    # machine code loads only where a plant is simulated
+            self._equations = kernels()
+            self._advance = self._equations.advance
             self._arrays = (packed(params), terrain)
-            # load the machine code now (from the disk cache: about 0.5 s), not in the first period
+            # load the machine code now (numba's JIT from its disk cache: about 0.5 s), not in period 1
             self._advance(self.x, np.zeros(3), *self._arrays, self.dt, 0)
             self.energy()
             self.accelerations()

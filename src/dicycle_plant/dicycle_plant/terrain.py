@@ -91,8 +91,9 @@ class SpeedBump:
             raise ParameterError(f"bump exponent must be an integer in [4, 16], got {self.exponent!r}")
 
     def ground(self, u: float) -> Ground:
-        from .equations import bump_ground
-        return Ground(*bump_ground(self.height, self.length, self.start, float(self.exponent), u))
+        from .compiled import kernels
+        return Ground(*kernels().bump_ground(self.height, self.length, self.start, float(self.exponent),
+                                             float(u)))
 
     def array(self) -> np.ndarray:
         """equations.py's terrain array."""
@@ -115,12 +116,13 @@ def terrain_array(terrain):
 
 def packed_path(terrain, u: float, radius: float) -> np.ndarray:
     """equations.py's wheel path array at contact abscissa u [m] for a wheel of `radius` [m]."""
-    from . import equations
+    from .compiled import kernels
+    from .layout import PATH_SIZE
     arr = terrain_array(terrain)
     if arr is not None:
-        return equations.terrain_path(arr, u, radius)
-    out = np.empty(equations.PATH_SIZE)
-    equations.wheel_path(tuple(float(v) for v in terrain.ground(u)), u, radius, out)
+        return kernels().terrain_path(arr, float(u), float(radius))
+    out = np.empty(PATH_SIZE)
+    kernels().wheel_path(tuple(float(v) for v in terrain.ground(u)), float(u), float(radius), out)
     return out
 
 

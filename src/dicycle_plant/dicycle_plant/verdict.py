@@ -24,6 +24,8 @@ import numpy as np
 from dicycle_common.controller_states import ACTIVE, SAFE, state_name
 from dicycle_common.numerics import numerics
 
+from .compiled import describe
+
 EXIT_CODES = {"balanced": 0, "fell": 3, "safe-stopped": 4, "stalled": 5, "node died": 6}
 ACTIVE_STATES = ACTIVE        # BALANCING, PUSHBACK, REDUCED
 SAFE_STATES = SAFE            # SAFE_STOP, FALLEN
@@ -244,4 +246,5 @@ class RunRecord:
         else:
             out["deadlines"] = deadlines
         out["numerics"] = numerics()     # what did the arithmetic: results differ across BLAS kernels
+        out["equations"] = describe()    # the plant's machine code: the same bits either way
         return out
