@@ -439,16 +439,32 @@ def read_result(path: str):
         return None
 
 
+# A node process runs its module's main() (the function its executable in install/ calls) without
+# that console-script wrapper, which first scans every installed distribution for its entry point
+# (importlib.metadata: 35 ms of CPU per node while five nodes start at once on 2 cores). -P: no
+# working directory on sys.path.
+NODE_RUNNER = "import importlib, sys; sys.exit(importlib.import_module(sys.argv.pop(1)).main())"
+# numpy's OpenBLAS starts a thread per core when it loads (0.1 s of CPU per node process). A node's
+# products are 2x2 to 4x4, which OpenBLAS computes on the calling thread at any thread count: the
+# same bits. A value the caller set is kept.
+NODE_ENV = {"OPENBLAS_NUM_THREADS": "1"}
+
+
+def node_command(spec: NodeSpec, params_file: str) -> list:
+    return [sys.executable, "-P", "-c", NODE_RUNNER, spec.node_class.split(":")[0]] + ros_args(spec, params_file)
+
+
 def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict, priority: int | None = None) -> Outcome:
     stop.timeline["launched"] = time.monotonic()
     from dicycle_common.realtime import ENV as PRIORITY_ENV
     for spec in nodes:
-        node_env = {**env, PRIORITY_ENV: str(priority)} if priority and spec.name in LOOP_NODES else env
-        exe = os.path.join(ROOT, "install", spec.package, "lib", spec.package, spec.executable)
+        node_env = {**NODE_ENV, **env}
+        if priority and spec.name in LOOP_NODES:
+            node_env[PRIORITY_ENV] = str(priority)
         log = open(os.path.join(run_dir, f"{spec.name}.log"), "w", encoding="utf-8")
         # the recorder closes its bag on SIGTERM; the others may simply die with the launcher
         sig = signal.SIGTERM if spec.name == "recorder" else signal.SIGKILL
-        proc = subprocess.Popen([exe] + ros_args(spec, params_file), stdout=log, stderr=subprocess.STDOUT,
+        proc = subprocess.Popen(node_command(spec, params_file), stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True, env=node_env, preexec_fn=die_with_launcher(sig))
         stop.children.append(Child(spec, proc, log))
     with open(os.path.join(run_dir, "pids.json"), "w", encoding="utf-8") as fh:
