@@ -10,7 +10,8 @@ Both with the graph's LeanExecutor and with rclpy's SingleThreadedExecutor, each
 on the same executor.
 (c) the closed loop in realtime: the plant's state-publish -> torque-arrival latency for the
     same stamp (the IMU samples the state the moment it arrives), median and p99.
-(d) start-up and shutdown of the default graph, with their breakdown.
+(d) start-up and shutdown of the default graph, with their breakdown, and the CPU each node
+    process takes to start alone (started as the launcher starts it).
 (e) the 105-run protocol through the graph with warm workers reused across runs and with a new
     process per run (--fresh), in the same run, and whether both gave the same runs
     (--protocol-subjects shrinks it, '' skips it);
@@ -32,6 +33,7 @@ import math
 import os
 import pathlib
 import re
+import signal
 import statistics
 import subprocess
 import sys
@@ -193,6 +195,32 @@ def start_up(run_dir_base: str, runs: int) -> list:
     return out
 
 
+def start_cpu(params_file: str, runs: int, window: float = 1.5) -> dict:
+    """CPU [s] (all threads) each default node process has used `window` s after it was started
+    alone, as graph.py starts it (its command and environment); medians of `runs`. Alone, a node
+    is built and then waits for its peers, which costs next to nothing."""
+    import graph
+    out = {}
+    for spec in graph.NODES:
+        used = []
+        for _ in range(runs):
+            proc = subprocess.Popen(graph.node_command(spec, params_file), stdout=subprocess.DEVNULL,
+                                    stderr=subprocess.DEVNULL, env={**graph.NODE_ENV, **os.environ})
+            time.sleep(window)           # a fixed window: the bench reads the CPU the node had by then
+            used.append(cpu_seconds(proc.pid))
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=30)
+        out[spec.name] = statistics.median(used)
+    return out
+
+
+def print_start_cpu(cpu: dict, runs: int) -> None:
+    total = sum(cpu.values())
+    print(f"  CPU to start each node process alone [s], medians of {runs}: "
+          + "  ".join(f"{n} {c:.3f}" for n, c in cpu.items())
+          + f"  total {total:.3f} (>= {total / 2:.3f} s of wall on 2 cores)")
+
+
 def print_start_up(timelines: list) -> None:
     keys = [k for k in timelines[0] if "->" in k]
     med = {k: statistics.median(t[k] for t in timelines) for k in timelines[0]}
@@ -266,8 +294,11 @@ def main() -> int:
                            args.protocol_subjects)
             return 0
         timelines = start_up(os.path.join(tmp, "start-up"), args.start_up_runs)
+        node_cpu = (start_cpu(os.path.join(tmp, "start-up-0", "params.yaml"), 3) if args.start_up_runs else None)
         if args.only_start_up:
-            print_start_up(timelines)
+            if timelines:
+                print_start_up(timelines)
+                print_start_cpu(node_cpu, 3)
             return 0
         hollow = []
         for executor in executors:
@@ -316,6 +347,7 @@ def main() -> int:
               "<= 1.6 ms per period")
     if timelines:
         print_start_up(timelines)
+        print_start_cpu(node_cpu, 3)
     lat = deadlines["latency"]
     print(f"realtime (LeanExecutor): {deadlines['on_time']} of {deadlines['periods']} periods on their own torque, "
           f"{deadlines['late']} late, {deadlines['missed']} missed; state -> torque latency of the on-time ones: "
