@@ -141,6 +141,22 @@ def test_an_edited_source_is_not_run_ahead_of_time(sources, edited):
     assert why == "built from another equations.py or layout.py (scripts/setup.sh rebuilds it)"
 
 
+UNIMPORTABLE = """
+import json, sys
+from dicycle_plant import compiled
+sys.modules[f"dicycle_plant.{compiled.MODULE}"] = None      # as an import that fails would
+print(json.dumps([compiled.describe(), compiled.kernels().__name__]))
+"""
+
+
+def test_a_module_that_does_not_import_leaves_the_jit():
+    out = subprocess.run([sys.executable, "-c", UNIMPORTABLE], capture_output=True, text=True, timeout=60,
+                         check=True)
+    how, module = json.loads(out.stdout.strip().splitlines()[-1])
+    assert module == "dicycle_plant.equations"
+    assert how.startswith("numba JIT; the ahead-of-time module is not importable: ModuleNotFoundError: "), how
+
+
 def test_a_missing_or_foreign_stamp_is_not_run_ahead_of_time(sources):
     stamp = sources / compiled.STAMP.name
     doc = json.loads(stamp.read_text(encoding="utf-8"))

@@ -90,8 +90,8 @@ def _load():
         if why is None:
             try:
                 return importlib.import_module(f"{__package__}.{MODULE}"), "ahead of time (numba.pycc)"
-            except ImportError as err:
-                why = f"not importable: {err}"
+            except (ImportError, RuntimeError, OSError) as err:    # e.g. another numpy's C API
+                why = f"not importable: {type(err).__name__}: {err}"
         how = f"numba JIT; the ahead-of-time module is {why}"
     from . import equations
     return equations, how
