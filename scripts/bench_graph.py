@@ -205,7 +205,7 @@ def start_cpu(params_file: str, runs: int, window: float = 1.5) -> dict:
         used = []
         for _ in range(runs):
             proc = subprocess.Popen(graph.node_command(spec, params_file), stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL, env={**graph.NODE_ENV, **os.environ})
+                                    stderr=subprocess.DEVNULL, env=graph.node_environment(dict(os.environ)))
             time.sleep(window)           # a fixed window: the bench reads the CPU the node had by then
             used.append(cpu_seconds(proc.pid))
             proc.send_signal(signal.SIGINT)

@@ -454,11 +454,16 @@ def node_command(spec: NodeSpec, params_file: str) -> list:
     return [sys.executable, "-P", "-c", NODE_RUNNER, spec.node_class.split(":")[0]] + ros_args(spec, params_file)
 
 
+def node_environment(env: dict) -> dict:
+    """A node process's environment: NODE_ENV under the caller's `env`."""
+    return {**NODE_ENV, **env}
+
+
 def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict, priority: int | None = None) -> Outcome:
     stop.timeline["launched"] = time.monotonic()
     from dicycle_common.realtime import ENV as PRIORITY_ENV
     for spec in nodes:
-        node_env = {**NODE_ENV, **env}
+        node_env = node_environment(env)
         if priority and spec.name in LOOP_NODES:
             node_env[PRIORITY_ENV] = str(priority)
         log = open(os.path.join(run_dir, f"{spec.name}.log"), "w", encoding="utf-8")
