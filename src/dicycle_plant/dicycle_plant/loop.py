@@ -42,6 +42,7 @@ class PlantLoop:
         if abs(self.period_ns - cfg.control_period * NS) > 1e-3:
             raise ParameterError(f"control_rate {cfg.control_rate} Hz must give a whole number of ns")
         self.k = 0
+        self.split_periods = 0           # periods integrated in more than one torque piece (arrival timing)
         self.counters = InputCounters()
         self.wheel_torque = 0.0          # last valid command (realtime hold)
         self.rider = (0.0, 0.0)          # last valid external (tau_human, tau_pedal)
@@ -154,9 +155,10 @@ class PlantLoop:
         if sum(n for n, _ in segments) != self.steps_per_period or any(n < 0 for n, _ in segments):
             raise ValueError(f"segments {segments!r} must split the period's {self.steps_per_period} steps")
         tau_h, tau_p = self._rider_inputs()
-        for n, torque in segments:
-            if n:
-                self.sim.advance(n, (torque, tau_h, tau_p))
+        pieces = [(n, torque) for n, torque in segments if n]
+        for n, torque in pieces:
+            self.sim.advance(n, (torque, tau_h, tau_p))
+        self.split_periods += len(pieces) > 1
         self.k += 1
 
 

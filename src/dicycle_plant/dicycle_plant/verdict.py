@@ -230,6 +230,7 @@ class RunRecord:
         out = {"verdict": verdict.kind, "verdict_line": verdict.line,
                "exit_code": 1 if failed else verdict.exit_code,
                "t_end_s": t_end, "periods": loop.k, "mode": cfg.mode, "torque_timing": cfg.torque_timing,
+               "split_periods": loop.split_periods,
                "wheel_commands": {"accepted": c.wheel.accepted, "rejected": dict(c.wheel.rejected)},
                "rider_commands": {"accepted": c.rider.accepted, "rejected": dict(c.rider.rejected)},
                "wheel_torque_timeouts": c.wheel_timeouts, "rider_torque_timeouts": c.rider_timeouts,
