@@ -2,11 +2,14 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+import warnings
+from pathlib import Path
 
 import pytest
 
@@ -117,3 +120,41 @@ def store_from_definitions(definitions) -> object:
             types.update(get_types_from_msg(text, full))
     store.register(types)
     return store
+
+
+# A realtime run whose deadline account shows at least this share of its periods without their own
+# torque was starved of CPU, whatever else it tested.
+STARVED_SHARE = 0.10
+
+
+def starved_fall(run_dir) -> str | None:
+    """Why a realtime run fell for want of CPU, read from its own deadline account (plant.json),
+    or None when it did not fall or its loop kept time. A shared 2-core machine can stall the
+    loop's processes for a second: once, under the suite, 1 of 81 periods ran on its own torque
+    and the rest on torques 144 ms late (or none). A vehicle on torques that old falls, and the
+    run says so, correctly; it says nothing about the property the test is for."""
+    path = Path(run_dir) / "plant.json"
+    if not path.exists():
+        return None
+    plant = json.loads(path.read_text())
+    d = plant.get("deadlines") or {}
+    if plant.get("mode") != "realtime" or plant.get("verdict") != "fell" or not d.get("periods"):
+        return None
+    without = d["periods"] - d["on_time"]
+    if without < STARVED_SHARE * d["periods"]:
+        return None
+    return f"{without} of {d['periods']} periods without their own torque ({d['late']} late, {d['missed']} missed)"
+
+
+def realtime_attempts(run, run_dir, attempts: int = 3):
+    """(run(folder)'s result, folder) for folder = run_dir/attempt-N: the run again, up to
+    `attempts` times, only while it fell starved of CPU (starved_fall), with a warning each time.
+    Any other outcome, a fall with a loop that kept time included, is the test's to judge."""
+    for n in range(1, attempts + 1):
+        folder = Path(run_dir) / f"attempt-{n}"
+        result = run(folder)
+        why = starved_fall(folder)
+        if why is None or n == attempts:
+            return result, folder
+        warnings.warn(f"realtime run {folder} fell starved of CPU ({why}); running it again")
+    raise AssertionError("unreachable")

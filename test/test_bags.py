@@ -270,7 +270,8 @@ def test_player_refuses_a_corrupt_bag_and_replays_what_a_truncated_one_still_hol
     with pytest.raises(BagError, match="corrupt|truncated|cannot open"):
         list(read_messages(truncated))
     out = subprocess.run([executable("dicycle_analysis", "player"), "--ros-args", "-p", f"bag_path:={truncated}",
-                          "-p", "rate:=0.0", "-p", "topics:=/state"], capture_output=True, text=True, timeout=60)
+                          "-p", "rate:=0.0", "-p", "topics:=/state", "-p", "wait_for_subscribers:=0"],
+                         capture_output=True, text=True, timeout=60)
     text = out.stdout + out.stderr
     assert out.returncode == 3 and "readable messages" in text, text
     n = int(text.split("published ")[1].split()[0])

@@ -13,6 +13,7 @@ import time
 import pytest
 
 from conftest import ROOT
+from ros_helpers import realtime_attempts
 from dicycle_common.defaults import package_defaults
 from dicycle_common.realtime import ENV, PriorityError, apply, from_environment
 
@@ -82,7 +83,7 @@ def run_graph(run_dir, prefix=(), watch=False):
 
 
 def test_the_loop_runs_sched_fifo_where_permitted(tmp_path):
-    code, out, policies = run_graph(tmp_path, watch=True)
+    (code, out, policies), _ = realtime_attempts(lambda folder: run_graph(folder, watch=True), tmp_path)
     assert code == 0 and "verdict: balanced" in out, out
     if not fifo_permitted():
         assert out.count("not permitted") == 4, out
@@ -98,7 +99,7 @@ def test_the_loop_runs_sched_fifo_where_permitted(tmp_path):
 def test_without_permission_the_run_goes_on_at_normal_priority_and_says_why(tmp_path):
     drop = ["setpriv", "--inh-caps=-sys_nice,-ipc_lock", "--bounding-set=-sys_nice,-ipc_lock", "prlimit",
             "--rtprio=0", "--memlock=65536", "--"]
-    code, out, _ = run_graph(tmp_path, prefix=drop)
+    (code, out, _), _ = realtime_attempts(lambda folder: run_graph(folder, prefix=drop), tmp_path)
     assert code == 0 and "verdict: balanced" in out, out
     for name in ("plant", "frame_imu", "estimator", "controller"):
         line = next(ln for ln in out.splitlines() if ln.startswith(f"[graph] {name}: realtime priority:"))
@@ -161,10 +162,37 @@ def test_arrival_timing_is_realtime_only():
 def test_a_realtime_run_with_arrival_timing_balances_and_says_so(tmp_path):
     """The torques act from their arrival: periods ran on two torques. How many of the 300 were
     on time is the host's timing (a shared machine under the suite: 193 once), not asserted."""
-    out = subprocess.run([sys.executable, GRAPH, "--mode", "realtime", "--duration", "3", "--run-dir", str(tmp_path),
-                          "-p", "plant.torque_timing:=arrival"], capture_output=True, text=True, timeout=120)
+    out, tmp_path = realtime_attempts(lambda folder: subprocess.run(
+        [sys.executable, GRAPH, "--mode", "realtime", "--duration", "3", "--run-dir", str(folder),
+         "-p", "plant.torque_timing:=arrival"], capture_output=True, text=True, timeout=120), tmp_path)
     assert out.returncode == 0 and "verdict: balanced" in out.stdout, out.stdout + out.stderr
     plant = json.loads((tmp_path / "plant.json").read_text())
     assert plant["torque_timing"] == "arrival" and plant["deadlines"]["periods"] == plant["periods"] == 300
     assert 1 <= plant["split_periods"] <= 300 and plant["deadlines"]["on_time"] >= 1
     assert "[graph] deadlines:" in out.stdout
+
+
+@pytest.mark.parametrize("plant, starved", [
+    ({"mode": "realtime", "verdict": "fell", "deadlines": {"periods": 81, "on_time": 1, "late": 33, "missed": 47}}, True),
+    ({"mode": "realtime", "verdict": "fell", "deadlines": {"periods": 300, "on_time": 295, "late": 5, "missed": 0}}, False),
+    ({"mode": "realtime", "verdict": "balanced", "deadlines": {"periods": 300, "on_time": 10, "late": 290, "missed": 0}}, False),
+    ({"mode": "lockstep", "verdict": "fell", "deadlines": {"periods": 81, "on_time": 1, "late": 0, "missed": 80}}, False),
+])
+def test_only_a_fall_of_a_starved_loop_is_run_again(tmp_path, plant, starved):
+    """The tests' retry (ros_helpers.realtime_attempts) cannot hide a fall of a loop that kept time."""
+    from ros_helpers import starved_fall
+    calls = []
+
+    def run(folder):
+        folder.mkdir(parents=True)
+        (folder / "plant.json").write_text(json.dumps(plant))
+        calls.append(folder.name)
+        return len(calls)
+
+    if starved:
+        with pytest.warns(UserWarning, match="fell starved of CPU"):
+            result, folder = realtime_attempts(run, tmp_path, attempts=2)
+        assert starved_fall(folder) == "80 of 81 periods without their own torque (33 late, 47 missed)"
+    else:
+        result, folder = realtime_attempts(run, tmp_path, attempts=2)
+    assert calls == (["attempt-1", "attempt-2"] if starved else ["attempt-1"]) and result == len(calls)

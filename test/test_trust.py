@@ -17,7 +17,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from graph import process_alive
-from ros_helpers import executable, finish, graph_process, node_process, spin_until, wait_for_rows
+from ros_helpers import (executable, finish, graph_process, node_process, realtime_attempts, spin_until,
+                         wait_for_rows)
 
 from dicycle_analysis.bags import custom_data, read_messages
 
@@ -167,8 +168,10 @@ class BusyLoops:
 
 
 def test_realtime_default_run_powers_up_and_balances_on_a_busy_machine(tmp_path):
-    with BusyLoops():
-        code, out = run_graph(tmp_path, "--mode", "realtime", "--duration", "6")
+    def run(folder):
+        with BusyLoops():
+            return run_graph(folder, "--mode", "realtime", "--duration", "6")
+    (code, out), tmp_path = realtime_attempts(run, tmp_path)
     assert code == 0, out
     s = summary(tmp_path)
     assert s["verdict"] == "balanced"
@@ -206,13 +209,15 @@ class ForeignCommander(Node):
 
 
 def test_a_foreign_300_nm_publisher_changes_nothing_in_realtime_and_is_counted(tmp_path):
-    node = ForeignCommander(300.0, "intruder_300")
-    try:
-        proc = graph(tmp_path, "--mode", "realtime", "--duration", "4")
-        assert spin_until(node, lambda: proc.poll() is not None, timeout=120)
-        code, out = finish(proc, 10)
-    finally:
-        node.destroy_node()
+    def run(folder):
+        node = ForeignCommander(300.0, "intruder_300")
+        try:
+            proc = graph(folder, "--mode", "realtime", "--duration", "4")
+            assert spin_until(node, lambda: proc.poll() is not None, timeout=120)
+            return finish(proc, 10), node
+        finally:
+            node.destroy_node()
+    ((code, out), node), tmp_path = realtime_attempts(run, tmp_path)
     assert code == 0, out
     assert node.sent > 100
     rejected = summary(tmp_path)["plant"]["wheel_commands"]["rejected"]
