@@ -160,6 +160,21 @@ def test_bad_torque_is_rejected_counted_and_never_integrated(tmp_path):
     assert "refused wheel torque" in (tmp_path / "plant_run.log").read_text()
 
 
+def test_a_flood_of_refused_commands_is_counted_whole_in_few_diagnostics(tmp_path):
+    """Every other period's torque is NaN, refused: lockstep refuses them hundreds of times a
+    second. Diagnostics go out at most every 0.1 s for them (each costs the plant about 0.6 ms),
+    besides the 1 Hz ones and the final one, and the final one counts every refusal."""
+    def law(stamp, msg):
+        return math.nan if (stamp // PERIOD_NS) % 2 else pd_law(stamp, msg)
+
+    start = time.monotonic()
+    node = run_lockstep(tmp_path, law, periods=200, tag="flood")
+    elapsed = time.monotonic() - start
+    counts = [{kv.key: kv.value for s in d.status for kv in s.values} for d in node.diags]
+    assert counts[-1]["rejected_wheel_torque_non_finite"] == "100", counts[-1]
+    assert len(node.diags) <= 10 * elapsed + elapsed + 2, (len(node.diags), elapsed)
+
+
 def test_realtime_mode_paces_with_the_wall_clock(tmp_path):
     node = Answerer(pd_law, name="answerer_rt")
     try:

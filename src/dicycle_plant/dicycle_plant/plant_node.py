@@ -44,6 +44,10 @@ IMPORTED = time.monotonic()   # CLOCK_MONOTONIC is one clock for every process: 
 # Latencies count from t = 1 s: before it the estimator and the controller wait for their first
 # encoder sample (up to encoder_wait), which is start-up, not the loop's latency.
 LATENCY_FROM_NS = NS
+# A refused command shows in diagnostics at once, but at most this often [s]; a later refusal
+# within it is shown at the next 0.05 s check. One DiagnosticArray costs the plant about 0.6 ms,
+# so a publisher flooding bad commands at 100 Hz took 6 % of a core from the loop's critical path.
+REFUSAL_DIAGNOSTICS_PERIOD = 0.1
 
 
 class PlantNode(Node):
@@ -83,6 +87,8 @@ class PlantNode(Node):
         self._period_one_wall = None       # wall time [s] of the first state after t = 0
         self._final_state_wall = None      # wall time [s] of the latest state published
         self._pending_wheel = None
+        self._refusal_shown_wall = -math.inf     # wall time of the last refusal's diagnostics
+        self._refusal_unshown = False            # a refusal since then waits for the next check
         self.outputs_gate = OutputGate(self, parse_wait_readers(self.cfg.wait_readers, ("/clock", "diagnostics")),
                                        {"/clock": self.clock_pub, "diagnostics": self.diag_pub}, lambda: None)
         self._start_timer = self.create_timer(0.01, self._start_when_matched)
@@ -133,7 +139,7 @@ class PlantNode(Node):
             self.get_logger().warn(
                 f"refused wheel torque {msg.torque!r} N·m stamped {stamp / NS:.3f} s: {reason}; "
                 f"{self.loop.counters.wheel.rejected}", throttle_duration_sec=1.0)
-            self._publish_diagnostics()
+            self._show_refusal()
             # the commander's own bad value for this period means motor off (lockstep stays deterministic)
             if not self.lockstep or self.loop.lockstep_torque(reason, stamp, msg.torque) is None:
                 return
@@ -165,7 +171,7 @@ class PlantNode(Node):
                 f"refused rider torque {msg.torque!r}/{msg.pedal_torque!r} N·m from '{msg.source}': {reason} "
                 f"(rider_sources = {self.cfg.rider_sources!r}); {self.loop.counters.rider.rejected}",
                 throttle_duration_sec=1.0)
-            self._publish_diagnostics()
+            self._show_refusal()
         elif self.lockstep and self.cfg.wait_for_rider:
             self._try_advance()
 
@@ -226,9 +232,22 @@ class PlantNode(Node):
         self._tick_wall, self._arrivals = now, []
         self._advance(self.loop.wheel_torque if fresh else 0.0, segments)
 
+    def _show_refusal(self, due_only: bool = False) -> None:
+        """Diagnostics after a refused command: now, unless some went out within
+        REFUSAL_DIAGNOSTICS_PERIOD (then at a later check: due_only)."""
+        now = time.monotonic()
+        if now - self._refusal_shown_wall >= REFUSAL_DIAGNOSTICS_PERIOD:
+            if due_only and not self._refusal_unshown:
+                return
+            self._refusal_shown_wall, self._refusal_unshown = now, False
+            self._publish_diagnostics()
+        elif not due_only:
+            self._refusal_unshown = True
+
     def _check_stall(self):
         """No configuration can hang the run: the t = 0 state unanswered for start_timeout, or
         (lockstep) a later state unanswered for stall_timeout, ends it with the motor off."""
+        self._show_refusal(due_only=True)
         if self.done or not self.started:
             return
         waited = time.monotonic() - self._state_since
@@ -290,9 +309,10 @@ class PlantNode(Node):
         return outputs
 
     def flush_outputs(self, timeout: float = 2.0) -> None:
-        """Wait until every reader acknowledged the final state and clock (a recorder would
-        otherwise miss the last period when the process exits)."""
-        for pub in (self.state_pub, self.clock_pub):
+        """Wait until every reader acknowledged the final state, clock and diagnostics (a
+        recorder would otherwise miss the last period, or the verdict's counts, when the process
+        exits)."""
+        for pub in (self.state_pub, self.clock_pub, self.diag_pub):
             if not pub.wait_for_all_acked(Duration(seconds=timeout)):
                 self.get_logger().warn(f"{pub.topic_name}: not every reader acknowledged the final message")
 
