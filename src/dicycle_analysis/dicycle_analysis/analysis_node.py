@@ -17,6 +17,7 @@ import sys
 from dicycle_msgs.msg import PlantState, ResonanceMargin, SwingFrequency, TiltEstimate
 from dicycle_common.node_main import node_main
 from dicycle_common.errors import ParameterError
+from dicycle_common.log_throttle import LogThrottle
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -70,6 +71,7 @@ class AnalysisNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("analysis", **kwargs)
+        self._warn_spectrum = LogThrottle(5.0)
         v = declare_from_table(self, PARAMETERS, package_defaults("dicycle_analysis", "analysis.yaml"))
         refuse_live_changes(self, "analysis parameters {names} are fixed; restart the node")
         if v["source"] not in MSGTYPES:
@@ -149,7 +151,8 @@ class AnalysisNode(Node):
         try:
             est = self.analyzer.estimate(self.v["signal"])
         except SpectrumError as err:
-            self.get_logger().warn(f"no spectrum yet: {err}", throttle_duration_sec=5.0)
+            if self._warn_spectrum.due():
+                self.get_logger().warn(f"no spectrum yet: {err}")
             return
         stamp = self.analyzer.samples[-1][0]
         out = SwingFrequency(signal=f"{self.v['signal']}:{self.v['source']}", frequency=est.frequency,

@@ -12,19 +12,20 @@ a foreign node) sees standard CDR.
 from __future__ import annotations
 
 from . import cdr
+from .log_throttle import LogThrottle
 
 
 def subscribe_cdr(node, msg_type, topic: str, callback, qos):
     """node.create_subscription for msg_type that hands callback the decoded light message; bytes
     that do not decode as msg_type are dropped with a warning (at most one a second)."""
-    decode, logger = cdr.decoder(msg_type).decode, node.get_logger()
+    decode, logger, warn = cdr.decoder(msg_type).decode, node.get_logger(), LogThrottle(1.0)
 
     def on_bytes(data: bytes):
         try:
             msg = decode(data)
         except cdr.CdrError as err:
-            logger.warn(f"{topic}: dropped a message that is not {msg_type.__name__} CDR: {err}",
-                        throttle_duration_sec=1.0)
+            if warn.due():
+                logger.warn(f"{topic}: dropped a message that is not {msg_type.__name__} CDR: {err}")
             return
         callback(msg)
     return node.create_subscription(msg_type, topic, on_bytes, qos, raw=True)

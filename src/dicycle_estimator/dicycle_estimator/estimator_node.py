@@ -26,6 +26,7 @@ from dicycle_common.output_gate import OutputGate, parse_wait_readers
 from dicycle_common.pairing import StampPairing
 from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 from dicycle_common.cdr import light_types
+from dicycle_common.log_throttle import LogThrottle
 from dicycle_common.wire import publish_cdr, subscribe_cdr
 
 from .config import ESTIMATOR_PARAMETERS, SENSOR_PARAMETERS, EstimatorConfig
@@ -37,6 +38,7 @@ class EstimatorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("estimator", **kwargs)
+        self._warn_encoder, self._warn_drop = LogThrottle(1.0), LogThrottle(1.0)
         table = {**SENSOR_PARAMETERS, **ESTIMATOR_PARAMETERS}
         values = declare_from_table(self, table, node_defaults("sensors.yaml", "estimator.yaml"))
         self.cfg = EstimatorConfig.from_values(values)
@@ -69,8 +71,8 @@ class EstimatorNode(Node):
 
     def _on_encoder(self, msg: JointState):
         if not msg.velocity or not math.isfinite(msg.velocity[0]):
-            self.get_logger().warn("wheel_encoder message without a finite velocity: ignored",
-                                   throttle_duration_sec=1.0)
+            if self._warn_encoder.due():
+                self.get_logger().warn("wheel_encoder message without a finite velocity: ignored")
             return
         if not self.pairing.present:
             self.tracker.replace_filter(self.cfg.make_filter(aided=True))
@@ -102,9 +104,9 @@ class EstimatorNode(Node):
         counters = self.tracker.counters
         dropped = counters.dropped
         est = self.tracker.process(stamp_ns(msg.header.stamp), *imu_vectors(msg), speed)
-        if counters.dropped != dropped:
+        if counters.dropped != dropped and self._warn_drop.due():
             self.get_logger().warn(f"dropped an Imu sample: {self.tracker.last_drop_reason} "
-                                   f"({counters.dropped} dropped so far)", throttle_duration_sec=1.0)
+                                   f"({counters.dropped} dropped so far)")
         if counters.resets != self._resets_logged:
             self._resets_logged = counters.resets
             self.get_logger().info(f"filter reset (time jump or gap) at stamp {msg.header.stamp.sec}."

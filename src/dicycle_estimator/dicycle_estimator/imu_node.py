@@ -23,6 +23,7 @@ from sensor_msgs.msg import Imu, JointState
 from dicycle_common.output_gate import OutputGate
 from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 from dicycle_common.cdr import CdrError, decoder, header_stamp, light_types, serialize
+from dicycle_common.log_throttle import LogThrottle
 
 from .config import IMU_PARAMETERS, SENSOR_PARAMETERS, ImuNodeConfig
 from .defaults import node_defaults
@@ -35,6 +36,7 @@ class ImuNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("imu", **kwargs)
+        self._warn_cdr, self._warn_sensor = LogThrottle(1.0), LogThrottle(1.0)
         table = {**SENSOR_PARAMETERS, **IMU_PARAMETERS}
         values = declare_from_table(self, table, node_defaults("sensors.yaml", "imu.yaml"))
         self.cfg = ImuNodeConfig.from_values(values)
@@ -83,12 +85,13 @@ class ImuNode(Node):
             state = self._decode(data)
             accel, gyro, angle, speed = self.head.sample(state)
         except CdrError as err:
-            self.get_logger().warn(f"state: dropped a message that is not PlantState CDR: {err}",
-                                   throttle_duration_sec=1.0)
+            if self._warn_cdr.due():
+                self.get_logger().warn(f"state: dropped a message that is not PlantState CDR: {err}")
             return None
         except SensorError as err:
             stamp = (state.header.stamp.sec, state.header.stamp.nanosec)
-            self.get_logger().warn(f"state at {stamp} not sampled: {err}", throttle_duration_sec=1.0)
+            if self._warn_sensor.due():
+                self.get_logger().warn(f"state at {stamp} not sampled: {err}")
             return None
         self._last_sample, self._last_msgs = (state.header.stamp, accel, gyro, angle, speed), None
         return self._last_sample

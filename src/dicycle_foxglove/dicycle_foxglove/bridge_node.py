@@ -21,6 +21,7 @@ import threading
 import foxglove
 from dicycle_msgs.msg import RiderTorque
 from dicycle_common.errors import ParameterError
+from dicycle_common.log_throttle import LogThrottle
 from dicycle_common.node_main import node_main
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from foxglove import Channel, Schema
@@ -83,6 +84,7 @@ class FoxgloveBridgeNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("foxglove", **kwargs)
+        self._warn_refused = LogThrottle(1.0)
         v = declare_from_table(self, PARAMETERS, package_defaults("dicycle_foxglove", "foxglove.yaml"))
         refuse_live_changes(self, "foxglove parameters {names} are fixed; restart the node")
         wanted = [t.strip() for t in v["topics"].split(",") if t.strip()] or list(DICYCLE_TOPICS)
@@ -128,7 +130,8 @@ class FoxgloveBridgeNode(Node):
 
     def refuse(self, client, reason: str) -> None:
         self.refused += 1
-        self.get_logger().warn(f"client {client.id}: {reason}", throttle_duration_sec=1.0)
+        if self._warn_refused.due():
+            self.get_logger().warn(f"client {client.id}: {reason}")
         try:
             if self.server is not None:
                 self.server.publish_status(reason, StatusLevel.Warning)

@@ -34,6 +34,7 @@ from dicycle_common.ros_params import declare_from_table, package_defaults, refu
 from .simulation import SimulationError
 from dicycle_common.summary import StateCsvWriter
 from dicycle_common.cdr import light_types
+from dicycle_common.log_throttle import LogThrottle
 from dicycle_common.wire import publish_cdr, subscribe_cdr
 from .loop import arrival_segments
 from .verdict import Deadlines, RunRecord, deadline_line, live_latency
@@ -89,6 +90,7 @@ class PlantNode(Node):
         self._pending_wheel = None
         self._refusal_shown_wall = -math.inf     # wall time of the last refusal's diagnostics
         self._refusal_unshown = False            # a refusal since then waits for the next check
+        self._warn_wheel, self._warn_rider, self._warn_timeout = (LogThrottle(1.0) for _ in range(3))
         self.outputs_gate = OutputGate(self, parse_wait_readers(self.cfg.wait_readers, ("/clock", "diagnostics")),
                                        {"/clock": self.clock_pub, "diagnostics": self.diag_pub}, lambda: None)
         self._start_timer = self.create_timer(0.01, self._start_when_matched)
@@ -136,9 +138,9 @@ class PlantNode(Node):
         stamp = from_time(msg.header.stamp)
         reason = self.loop.judge_wheel(msg.token, stamp, msg.torque, lockstep=self.lockstep or not self.loop_ready)
         if reason is not None:
-            self.get_logger().warn(
-                f"refused wheel torque {msg.torque!r} N·m stamped {stamp / NS:.3f} s: {reason}; "
-                f"{self.loop.counters.wheel.rejected}", throttle_duration_sec=1.0)
+            if self._warn_wheel.due():
+                self.get_logger().warn(f"refused wheel torque {msg.torque!r} N·m stamped {stamp / NS:.3f} s: "
+                                       f"{reason}; {self.loop.counters.wheel.rejected}")
             self._show_refusal()
             # the commander's own bad value for this period means motor off (lockstep stays deterministic)
             if not self.lockstep or self.loop.lockstep_torque(reason, stamp, msg.torque) is None:
@@ -167,10 +169,10 @@ class PlantNode(Node):
         stamp = from_time(msg.header.stamp) if self.cfg.wait_for_rider else self.loop.stamp_ns
         reason = self.loop.offer_rider(stamp, msg.torque, msg.pedal_torque, msg.source)
         if reason is not None:
-            self.get_logger().warn(
-                f"refused rider torque {msg.torque!r}/{msg.pedal_torque!r} N·m from '{msg.source}': {reason} "
-                f"(rider_sources = {self.cfg.rider_sources!r}); {self.loop.counters.rider.rejected}",
-                throttle_duration_sec=1.0)
+            if self._warn_rider.due():
+                self.get_logger().warn(
+                    f"refused rider torque {msg.torque!r}/{msg.pedal_torque!r} N·m from '{msg.source}': {reason} "
+                    f"(rider_sources = {self.cfg.rider_sources!r}); {self.loop.counters.rider.rejected}")
             self._show_refusal()
         elif self.lockstep and self.cfg.wait_for_rider:
             self._try_advance()
@@ -220,7 +222,8 @@ class PlantNode(Node):
         if not fresh and self._last_wheel_wall is not None:
             self.loop.counters.wheel_timeouts += 1
             self._last_wheel_wall = None
-            self.get_logger().warn("wheel torque timed out: holding 0 N·m", throttle_duration_sec=1.0)
+            if self._warn_timeout.due():
+                self.get_logger().warn("wheel torque timed out: holding 0 N·m")
         self.deadlines.ran(self.loop.stamp_ns, self.loop.last_wheel_stamp_ns == self.loop.stamp_ns, now)
         segments = None
         if self.cfg.torque_timing == "arrival" and fresh:
