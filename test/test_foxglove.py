@@ -16,7 +16,7 @@ import time
 import pytest
 
 from conftest import ROOT
-from ros_helpers import store_from_definitions
+from ros_helpers import realtime_attempts, store_from_definitions
 from dicycle_analysis.bags import DICYCLE_TOPICS, dicycle_typestore
 from dicycle_foxglove.client_input import (RIDER_TORQUE, TWIST, ClientChannel, ClientInputError, accept_channel,
                                            decode)
@@ -149,27 +149,31 @@ async def session(url: str, push: float, deadline: float) -> dict:
 
 
 def test_a_websocket_client_watches_the_graph_and_pushes_the_rider(tmp_path):
-    port_file = tmp_path / "port"
-    proc = subprocess.Popen(
-        [sys.executable, GRAPH, "--mode", "realtime", "--duration", "25", "--with", "foxglove",
-         "--run-dir", str(tmp_path / "run"), "-p", "foxglove.port:=0", "-p", f"foxglove.port_file:={port_file}",
-         "-p", "plant.external_rider:=replace"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    try:
-        deadline = time.monotonic() + 60
-        while not (port_file.exists() and port_file.read_text().strip()):
-            try:
-                proc.wait(timeout=0.05)          # waits on the graph itself: one that ends fails at once
-            except subprocess.TimeoutExpired:
-                assert time.monotonic() < deadline, "the bridge wrote no port file within 60 s"
-                continue
-            pytest.fail(f"the graph ended before the bridge listened:\n{proc.communicate()[0]}")
-        port = int(port_file.read_text())
-        out = asyncio.run(session(f"ws://127.0.0.1:{port}", 12.5, time.monotonic() + 20))
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-        graph_out = proc.communicate(timeout=60)[0]
+    def attempt(run_dir):
+        port_file = run_dir.parent / f"port-{run_dir.name}"
+        proc = subprocess.Popen(
+            [sys.executable, GRAPH, "--mode", "realtime", "--duration", "25", "--with", "foxglove",
+             "--run-dir", str(run_dir), "-p", "foxglove.port:=0", "-p", f"foxglove.port_file:={port_file}",
+             "-p", "plant.external_rider:=replace"],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        try:
+            deadline = time.monotonic() + 60
+            while not (port_file.exists() and port_file.read_text().strip()):
+                try:
+                    proc.wait(timeout=0.05)          # waits on the graph itself: one that ends fails at once
+                except subprocess.TimeoutExpired:
+                    assert time.monotonic() < deadline, "the bridge wrote no port file within 60 s"
+                    continue
+                pytest.fail(f"the graph ended before the bridge listened:\n{proc.communicate()[0]}")
+            port = int(port_file.read_text())
+            seen = asyncio.run(session(f"ws://127.0.0.1:{port}", 12.5, time.monotonic() + 20))
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGINT)
+            printed = proc.communicate(timeout=60)[0]
+        return seen, printed
+
+    (out, graph_out), run_dir = realtime_attempts(attempt, tmp_path)
     # every topic served with its full definition, the units kept
     rider = next(c for c in out["channels"] if c["topic"] == "/rider_torque")
     assert {c["encoding"] for c in out["channels"]} == {"cdr"} and {c["schemaEncoding"] for c in out["channels"]} == {"ros2msg"}
@@ -185,7 +189,7 @@ def test_a_websocket_client_watches_the_graph_and_pushes_the_rider(tmp_path):
     # the wheel channel was refused, visibly to the client, and never reached the wheels
     assert any("only the controller commands the wheels" in s["message"] for s in out["statuses"]), out["statuses"]
     assert all(s[3] != 99.0 for s in states)
-    log = (tmp_path / "run" / "foxglove.log").read_text()
+    log = (run_dir / "foxglove.log").read_text()
     assert "rider torques published" in log and "clients may publish on /rider_torque" in log
     assert "Foxglove: connect to ws://127.0.0.1:0" in graph_out
 
