@@ -5,7 +5,8 @@ its caller (``CallerId``: ``inspect`` frames): 0.28-0.83 ms a call on this machi
 nothing is printed. A publisher flooding a node with refused messages made each refusal cost
 that much; the plant's refusal warning took a fifth of a core from the loop's critical path in a
 realtime run with a foreign commander at 270 messages/s. ``LogThrottle.due()`` costs a clock
-read, so the logger runs only for the warnings that print.
+read, so the logger runs only for the warnings that print. The plant throttles its refusal
+diagnostics with it too.
 """
 from __future__ import annotations
 

@@ -88,8 +88,8 @@ class PlantNode(Node):
         self._period_one_wall = None       # wall time [s] of the first state after t = 0
         self._final_state_wall = None      # wall time [s] of the latest state published
         self._pending_wheel = None
-        self._refusal_shown_wall = -math.inf     # wall time of the last refusal's diagnostics
-        self._refusal_unshown = False            # a refusal since then waits for the next check
+        self._refusal_diagnostics = LogThrottle(REFUSAL_DIAGNOSTICS_PERIOD)
+        self._refusal_unshown = False            # a refusal that waits for the next check
         self._warn_wheel, self._warn_rider, self._warn_timeout = (LogThrottle(1.0) for _ in range(3))
         self.outputs_gate = OutputGate(self, parse_wait_readers(self.cfg.wait_readers, ("/clock", "diagnostics")),
                                        {"/clock": self.clock_pub, "diagnostics": self.diag_pub}, lambda: None)
@@ -235,22 +235,18 @@ class PlantNode(Node):
         self._tick_wall, self._arrivals = now, []
         self._advance(self.loop.wheel_torque if fresh else 0.0, segments)
 
-    def _show_refusal(self, due_only: bool = False) -> None:
+    def _show_refusal(self) -> None:
         """Diagnostics after a refused command: now, unless some went out within
-        REFUSAL_DIAGNOSTICS_PERIOD (then at a later check: due_only)."""
-        now = time.monotonic()
-        if now - self._refusal_shown_wall >= REFUSAL_DIAGNOSTICS_PERIOD:
-            if due_only and not self._refusal_unshown:
-                return
-            self._refusal_shown_wall, self._refusal_unshown = now, False
+        REFUSAL_DIAGNOSTICS_PERIOD (then at a later _check_stall)."""
+        self._refusal_unshown = not self._refusal_diagnostics.due()
+        if not self._refusal_unshown:
             self._publish_diagnostics()
-        elif not due_only:
-            self._refusal_unshown = True
 
     def _check_stall(self):
         """No configuration can hang the run: the t = 0 state unanswered for start_timeout, or
         (lockstep) a later state unanswered for stall_timeout, ends it with the motor off."""
-        self._show_refusal(due_only=True)
+        if self._refusal_unshown:
+            self._show_refusal()
         if self.done or not self.started:
             return
         waited = time.monotonic() - self._state_since
