@@ -189,6 +189,12 @@ def test_the_compiled_outputs_are_the_bits_of_the_model_functions(terrain, full)
         du = sim.x[sim.n]
         assert out["x_ddot"] == w.dcx * acc[0] + w.ddcx * du * du
         assert out["z_ddot"] == w.dcz * acc[0] + w.ddcz * du * du
+        radius = params.vehicle.wheel_radius if full else params.pendulum.wheel_radius
+        assert out["phi_ddot"] == (w.roll * acc[0] + w.droll * du * du) / radius
+        assert out["rider_pitch"] == sim.x[1] + (sim.x[2] if full else 0.0)
+        assert out["wheel_torque"] == sim.inputs[0] and out["step"] == sim.steps
+        # plain Python numbers, as the messages and the JSON result take them
+        assert {type(v) for k, v in out.items() if k not in ("model", "step")} == {float}
     assert out["x"] > 3.0                       # the wheel has crossed the bump's place
 
 

@@ -11,7 +11,7 @@ from dicycle_controller.ground_truth_run import SpeedRider, ground_truth_run
 from dicycle_estimator.complementary import ComplementaryFilter, ComplementaryGains
 from dicycle_estimator.imu import ImuConfig, SimulatedEncoder, SimulatedImu
 from dicycle_estimator.kalman import (GATE_RECOVERY, Gates, Odometry, TiltKalman, VehicleAcceleration,
-                                      noise_for_rate, noise_from_imu)
+                                      accel_tilt, accel_tilt_variance, noise_for_rate, noise_from_imu)
 from dicycle_estimator.mount import Mount, body_kinematics
 from dicycle_estimator.sensors import Adc, SensorError, WheelEncoder
 from dicycle_estimator.tracker import NS, AxisMap, TiltTracker
@@ -428,7 +428,74 @@ def test_the_lean_kalman_filter_is_filterpys_bit_for_bit(dim_x):
             kf.update(z, R=R, H=H)
         assert np.array_equal(filters[0].x, filters[1].x)
         assert np.array_equal(filters[0].P, filters[1].P)
+        assert filters[0].z is not z and np.array_equal(filters[0].z, filters[1].z)
     assert filters[0].log_likelihood == filters[1].log_likelihood
+
+
+@pytest.mark.parametrize("value", [
+    np.array([[0.5]]), np.arange(6.0).reshape(2, 3), np.asfortranarray(np.arange(6.0).reshape(2, 3)),
+    np.arange(12.0).reshape(3, 4)[:, ::2], np.array(2.5), np.array([1, 2], dtype=np.int32),
+    np.array([[1.0, [2.0]]], dtype=object), [np.array([1.0])], 3.0, None])
+def test_the_private_filters_deepcopy_is_copy_deepcopy(value):
+    """The private filterpy module keeps its measurement with array_deepcopy: the values,
+    dtype, shape, memory order and independence of copy.deepcopy's copy."""
+    import copy
+
+    from dicycle_estimator.filterpy_kalman import array_deepcopy
+    ours, theirs = array_deepcopy(value), copy.deepcopy(value)
+    assert type(ours) is type(theirs)
+    if isinstance(value, np.ndarray):
+        assert ours is not value and ours.dtype == theirs.dtype and ours.shape == theirs.shape
+        assert ours.strides == theirs.strides and ours.flags.f_contiguous == theirs.flags.f_contiguous
+        assert repr(ours.tolist()) == repr(theirs.tolist())
+        if value.dtype.hasobject:                # an object array's items are copied too
+            assert ours[0, 1] is not value[0, 1]
+    else:
+        assert repr(ours) == repr(theirs)
+
+
+@pytest.mark.parametrize("value", [np.array([[1.0]]), np.array(1.0), np.float64(1.0), 1.0, 3, True, 1j, "s",
+                                   None, [1.0], (1.0,), np.int8(2)])
+def test_the_private_filters_isscalar_is_numpys(value):
+    from dicycle_estimator.filterpy_kalman import array_isscalar
+    assert array_isscalar(value) == np.isscalar(value)
+
+
+def test_the_accelerometer_formulas_give_numpys_bits_on_floats():
+    """TiltKalman.update evaluates accel_tilt and accel_tilt_variance on Python floats: the same
+    bits as on the ndarray's numpy scalars, for vectors from tilted, accelerating and degenerate
+    ones (seeded)."""
+    noise = noise_from_imu(ImuConfig())
+    rng = np.random.default_rng(7)
+    vectors = [rng.normal(0.0, 10.0, 3) for _ in range(3000)] + [
+        np.array([0.0, 0.0, GRAVITY]), np.array([-0.0, 0.0, -GRAVITY]), np.array([1e-150, 0.0, 1e-150]),
+        np.array([-0.0, 1.0, 3.0])]
+    for f in vectors:
+        as_floats = f.tolist()
+        assert math.copysign(1.0, accel_tilt(as_floats)) == math.copysign(1.0, accel_tilt(f))
+        assert accel_tilt(as_floats) == accel_tilt(f)
+        assert float(accel_tilt_variance(as_floats, noise)).hex() == float(accel_tilt_variance(f, noise)).hex()
+
+
+@pytest.mark.parametrize("aided", [False, True])
+def test_a_sideways_accelerometer_is_no_tilt_measurement(aided):
+    """f_x = f_z = 0 (the sensor's y axis vertical) measures no tilt: the update is skipped with
+    its reason and the covariance stays finite (the infinite R made it NaN before), and the
+    tracker does not start a filter from it."""
+    cfg = ImuConfig()
+    noise = noise_from_imu(cfg)
+    filt = TiltKalman(noise, odometry=Odometry(1e-4), lever_arm=0.3) if aided else TiltKalman(noise)
+    filt.initialise(np.array([0.0, 0.0, GRAVITY]), 0.0 if aided else None)
+    # the last two: the pitch-plane part's square underflows to 0
+    for f in ([0.0, GRAVITY, 0.0], [-0.0, -GRAVITY, 0.0], [1e-300, GRAVITY, 1e-300], [5e-324, GRAVITY, -0.0]):
+        filt.predict(0.0, 0.01)                  # no rotation: the lever arm adds nothing
+        result = filt.update(np.array(f))
+        assert (result.used, result.reason) == (False, "sideways") and math.isnan(result.innovation)
+        assert np.isfinite(filt.kf.P).all() and np.isfinite(filt.kf.x).all()
+    tracker = TiltTracker(TiltKalman(noise))
+    assert tracker.process(0, (0.0, GRAVITY, 0.0), (0.0, 0.0, 0.0)) is None
+    assert "pitch-plane" in tracker.last_drop_reason and not tracker.filter.initialised
+    assert tracker.process(10_000_000, (0.0, 0.0, GRAVITY), (0.0, 0.0, 0.0)) is not None
 
 
 def test_the_estimator_starts_without_scipy():

@@ -12,15 +12,25 @@ as the private module ``dicycle_estimator._filterpy_kalman_filter``. Its two fil
 are answered from helpers.py and from a ``logpdf`` that imports filterpy.stats on its first
 call. The filter's arithmetic is filterpy's own code. test_tilt_filters compares it with
 ``filterpy.kalman.KalmanFilter``, bit for bit, and checks that scipy stays unimported.
+
+Two helpers that filterpy calls for bookkeeping, not arithmetic, are answered with the same
+results more cheaply in the private module (each ``update`` calls both; together they took a
+third of its time under line_profiler, docs/performance.md): ``deepcopy`` of the measurement it
+keeps as ``z`` (an ndarray of numbers is copied as ``ndarray.__deepcopy__`` copies it, in its
+own order) and ``isscalar`` of R (an ndarray is never a scalar; anything else is asked of
+numpy).
 """
 from __future__ import annotations
 
 import builtins
+import copy
 import functools
 import importlib.util
 import os
 import sys
 import types
+
+import numpy as np
 
 PRIVATE_NAME = "dicycle_estimator._filterpy_kalman_filter"
 
@@ -54,6 +64,18 @@ def logpdf(*args, **kwargs):
     return filterpy_logpdf(*args, **kwargs)
 
 
+def array_deepcopy(value, memo=None):
+    """copy.deepcopy, with ndarrays of numbers copied directly (what their __deepcopy__ does)."""
+    if type(value) is np.ndarray and not value.dtype.hasobject:
+        return value.copy(order="K")
+    return copy.deepcopy(value, memo)
+
+
+def array_isscalar(value) -> bool:
+    """numpy.isscalar, answering an ndarray (never a scalar) without numpy's type checks."""
+    return False if type(value) is np.ndarray else np.isscalar(value)
+
+
 @functools.lru_cache(maxsize=None)
 def kalman_filter_class() -> type:
     """filterpy.kalman.KalmanFilter, from filterpy's own source, without its package's imports."""
@@ -67,4 +89,6 @@ def kalman_filter_class() -> type:
             return answers[name]
         return builtins.__import__(name, globals, locals, fromlist, level)
 
-    return _load_source(PRIVATE_NAME, _filterpy_file("kalman", "kalman_filter.py"), import_hook).KalmanFilter
+    module = _load_source(PRIVATE_NAME, _filterpy_file("kalman", "kalman_filter.py"), import_hook)
+    module.deepcopy, module.isscalar = array_deepcopy, array_isscalar     # the module docstring
+    return module.KalmanFilter

@@ -37,7 +37,9 @@ scripts/bench_estimator.py (seed 1, 100 Hz): tilt RMS 0.47 / 0.66 / 1.47 deg on 
 and rapid-stop rides against 1.05 / 0.84 / 2.38 deg before; lowest of the IMU-only filters there,
 in 33 of 64 cells over seeds 1-8 (a large turn-on bias is learned slowly; docs/sensors.md).
 
-Two gates reject accelerometer updates: |f| - g beyond ``norm_gate``, and
+An accelerometer that reads nothing in the pitch plane (f_x^2 + f_z^2 = 0: the sensor's y axis
+vertical) measures no tilt, and its update is skipped (reason "sideways"; with an infinite R it
+used to turn the covariance into NaN). Two gates reject accelerometer updates: |f| - g beyond ``norm_gate``, and
 an innovation whose normalised square exceeds ``nis_gate`` (chi-square, 1 dof). A gated sample
 is a predict-only step. Updates NIS-gated for longer than GATE_RECOVERY (1 s) mean the state,
 not the accelerometer, is wrong (a vehicle accelerating that long would move the norm or be
@@ -144,7 +146,7 @@ class UpdateResult:
     innovation: float          # [rad], NaN if the update could not be formed
     nis: float                 # [-]
     norm_error: float          # ||f| - g| [m/s^2]
-    reason: str                # "", "norm", "nis", "knock"
+    reason: str                # "", "norm", "nis", "knock", "sideways" (no pitch-plane component)
 
 
 @dataclass(frozen=True)
@@ -388,6 +390,9 @@ class TiltKalman:
         """Accelerometer update, gated; the result says whether it was used and why not."""
         f = self.lever_compensated(np.asarray(f, dtype=float))
         e = abs(math.sqrt(float(np.dot(f, f))) - GRAVITY)
+        f = f.tolist()          # the scalar formulas on floats: the same IEEE operations, cheaper
+        if f[0] * f[0] + f[2] * f[2] == 0.0:      # nothing in the pitch plane: no tilt to measure, R infinite
+            return UpdateResult(False, math.nan, math.nan, e, "sideways")
         z = accel_tilt(f)
         r_sensor = accel_tilt_variance(f, self.noise)
         r = r_sensor + self.lever_variance(f)

@@ -139,9 +139,10 @@ class TiltTracker:
             w = np.asarray(gyro, dtype=float).reshape(3)
         except (TypeError, ValueError):
             return self._drop("accel and gyro must be 3-vectors")
-        if not (np.isfinite(a).all() and np.isfinite(w).all()):
+        values = a.tolist()
+        if not all(map(math.isfinite, values + w.tolist())):    # on floats: numpy's checks cost 10 us
             return self._drop("non-finite accelerometer or gyro value")
-        if not a.any():
+        if not any(values):
             return self._drop("all-zero accelerometer")
         if speed is not None and not math.isfinite(speed):
             speed = None
@@ -158,6 +159,8 @@ class TiltTracker:
             self.counters.resets += 1
             filt.reset()
         if not filt.initialised:
+            if f[0] * f[0] + f[2] * f[2] == 0.0:
+                return self._drop("accelerometer without a pitch-plane component: no tilt to start from")
             filt.initialise(f, speed)
             self.last_ns = stamp_ns
             filt.rate = rate

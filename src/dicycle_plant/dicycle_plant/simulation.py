@@ -92,7 +92,7 @@ class Simulator:
     def advance(self, n_steps: int, inputs) -> None:
         """Integrate `n_steps` physics steps with inputs [tau_w, tau_h, tau_p] [N·m] held."""
         u = np.asarray(inputs, dtype=float)
-        if u.shape != (3,) or not np.isfinite(u).all():
+        if u.shape != (3,) or not all(map(math.isfinite, u.tolist())):
             raise ValueError(f"inputs must be 3 finite torques [N·m], got {inputs!r}")
         self.inputs = u
         self._outputs = None
@@ -104,7 +104,7 @@ class Simulator:
             for _ in range(n_steps):
                 x = rk4_step(f, self.steps * dt, x, u, p, dt)
                 self.steps += 1
-        if not np.isfinite(x).all():
+        if not all(map(math.isfinite, x.tolist())):
             raise SimulationError(f"state diverged at t = {self.time:.6f} s: {x}")
         self.x = x
 
@@ -133,11 +133,12 @@ class Simulator:
         equations, (p, terrain) = self._equations, self._arrays
         path = equations.terrain_path(terrain, float(self.x[0]), self._radius)
         acc = equations.accelerations(self.x, self.inputs, p, path)
-        return ([float(a) for a in acc], WheelPath.from_array(path),
+        return (acc.tolist(), WheelPath.from_array(path),
                 float(equations.energy(self.x, p, path)))
 
     def _compute_outputs(self) -> dict:
-        x, n = self.x, self.n
+        # on Python floats: the same IEEE operations as on numpy's scalars, a third of the time
+        x, n, inputs = self.x.tolist(), self.n, self.inputs.tolist()
         acc, w, energy_now = self._path_accelerations_energy()
         du, ddu = x[n], acc[0]
         r = self._radius
@@ -153,9 +154,8 @@ class Simulator:
             "rider_angle_accel": acc[2] if self.full else 0.0,
             "contact_x": x[0], "ground_height": w.ground.h,
             "ground_slope": math.atan(w.ground.h1),
-            "wheel_torque": self.inputs[0], "rider_torque": self.inputs[1],
-            "pedal_torque": self.inputs[2],
+            "wheel_torque": inputs[0], "rider_torque": inputs[1], "pedal_torque": inputs[2],
             "energy": energy_now, "step": self.steps,
         }
         out["rider_pitch"] = out["pitch"] + out["rider_angle"]
-        return {k: (float(v) if not isinstance(v, (str, int)) else v) for k, v in out.items()}
+        return out
