@@ -69,8 +69,8 @@ def role_main(role: str, seconds: float) -> int:
     import rclpy
     from builtin_interfaces.msg import Time
     from diagnostic_msgs.msg import DiagnosticArray
-    from dicycle_common.executors import make_executor
-    from dicycle_common.qos import reliable_input, reliable_output
+    from dicycle_common.executors import make_executor, set_polled
+    from dicycle_common.qos import off_loop_input, reliable_input, reliable_output
     from dicycle_common.cdr import light_types
     from dicycle_common.wire import publish_cdr, subscribe_cdr
     from dicycle_controller.messages import torque_message
@@ -134,12 +134,14 @@ def role_main(role: str, seconds: float) -> int:
 
         def on_state(msg):
             meter.saw(msg.step)
-            if enc_pub.get_subscription_count():
+            encoder_readers, imu_readers = enc_pub.get_subscription_count(), imu_pub.get_subscription_count()
+            set_polled(node, state_sub, not (encoder_readers or imu_readers))     # as the imu node
+            if encoder_readers:
                 publish_cdr(enc_pub, stamped(enc_msg, msg.step))
-            if imu_pub.get_subscription_count():
+            if imu_readers:
                 publish_cdr(imu_pub, stamped(imu_msg, msg.step))
 
-        subscribe_cdr(node, PlantState, "state", on_state, inp)
+        state_sub = subscribe_cdr(node, PlantState, "state", on_state, off_loop_input())
     elif role == "estimator":
         tilt_pub = node.create_publisher(TiltEstimate, "tilt", out)
         node.create_publisher(Imu, "imu/data", out)

@@ -7,7 +7,7 @@ import pytest
 from ros_helpers import spin_until
 
 import rclpy
-from dicycle_common.executors import SLOW_POLL_PERIOD, LeanExecutor, make_executor
+from dicycle_common.executors import SLOW_POLL_PERIOD, LeanExecutor, make_executor, set_polled
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -60,6 +60,35 @@ def test_subscriptions_with_and_without_message_info_receive_everything_in_order
     assert plain == list(range(200))
     assert [d for d, _ in with_info] == list(range(200))
     assert with_info[0][1]["source_timestamp"] > 0
+
+
+def test_a_polled_subscription_takes_everything_waiting_at_one_poll_in_order(context):
+    """Polled, 300 messages that wait are taken in order at the next slow poll, in at most a few
+    waits; not polled again (the mark changed from a callback), each wait takes one message."""
+    node, peer, lean, stock = pair(context, "polled")
+    got = []
+
+    def on_number(msg):
+        got.append(msg.data)
+        if msg.data == 299:
+            set_polled(node, sub, False)
+    sub = node.create_subscription(Int32, "numbers", on_number, RELIABLE)
+    set_polled(node, sub, True)
+    pub = peer.create_publisher(Int32, "numbers", RELIABLE)
+    assert spin_both(lean, stock, lambda: matched(pub))
+    for i in range(300):
+        pub.publish(Int32(data=i))
+    waits = lean.waits
+    deadline = time.monotonic() + 10.0
+    while len(got) < 300 and time.monotonic() < deadline:
+        lean.spin_once(timeout_sec=1.0)
+    assert got == list(range(300))
+    assert lean.waits - waits <= 3                    # one poll took them all
+    for i in range(300, 320):
+        pub.publish(Int32(data=i))
+    waits = lean.waits
+    assert spin_both(lean, stock, lambda: len(got) == 320)
+    assert got == list(range(320)) and lean.waits - waits >= 20     # one message a wait again
 
 
 def test_timers_fire_at_their_period_and_a_cancelled_timer_stops(context):

@@ -48,9 +48,10 @@ def _install():
         if acc["start"] is None:
             acc["start"] = (clock(), time.process_time())
         t = clock()
-        run_subscription(self, sub)
+        taken = run_subscription(self, sub)
         acc["take_and_callback"] += clock() - t
         acc["takes"] += 1
+        return taken
 
     def timed_run_timer(self, tmr):
         t = clock()
@@ -63,7 +64,7 @@ def _install():
 
     def wrapping_make_plan(self):
         plan = make_plan(self)
-        for _, sub in (plan.subs if plan else ()):
+        for _, sub in (plan.subs + plan.polled if plan else ()):
             if not getattr(sub.callback, "_cpu_probe", False):
                 wrapper = timed_callback(sub.callback)
                 wrapper._cpu_probe = True

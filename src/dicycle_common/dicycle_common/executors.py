@@ -8,7 +8,10 @@ dicycle nodes use (subscriptions, timers, services, guard conditions, QoS event 
 plain callbacks on one thread) and does the same rcl wait with a reused wait set, taking and
 calling every ready entity directly, and waiting on services and QoS events (parameter
 requests, warnings such as an incompatible QoS) every SLOW_POLL_PERIOD instead of on every
-wait (the schedule is pure: slow_poll.py). Anything it does not handle itself (a coroutine
+wait (the schedule is pure: slow_poll.py). A subscription marked polled (``set_polled``) is
+waited on only at those polls too, and every message waiting there is taken at once: an input
+that nothing downstream waits for then costs no wake-up per message (the rider's IMU without
+a reader). Anything it does not handle itself (a coroutine
 callback, a task or future, a service client, another kind of waitable) goes to the stock
 implementation, so it is never less capable than SingleThreadedExecutor. Measured with
 scripts/bench_graph.sh: a ring of 4 echo processes 754 -> 1161 round trips/s, the closed loop
@@ -40,12 +43,13 @@ class _Plan(NamedTuple):
     """What one wait covers, built when the executor's set of entities changes."""
 
     subs: list          # (pointer, Subscription)
+    polled: list        # (pointer, Subscription) marked polled: waited on with the services
     timers: list        # (pointer, Timer)
     guards: list        # (pointer, GuardCondition) of the nodes
     services: list      # (pointer, Service)
     events: list        # EventHandler
     handles: list       # every handle, held in use while waiting (as rclpy does)
-    fast_handles: list  # the same without the services and events (waited on every time)
+    fast_handles: list  # the same without the polled, services and events (waited on every time)
     size: tuple         # the wait set's capacities
 
 
@@ -55,6 +59,24 @@ class _Plan(NamedTuple):
 # cost 15 % of a single-process run (3.05 -> 2.6 s, 12 s simulated), and each node's six
 # parameter services as much again. Between polls the wait is capped, so that a request or an
 # event waits at most this long (the schedule: slow_poll.py, tested without ROS).
+
+POLLED = "_dicycle_polled"      # a Subscription's mark (set_polled)
+POLL_TAKE_LIMIT = 10000         # messages taken from one polled subscription in one poll, at most
+
+
+def set_polled(node, subscription, polled: bool) -> None:
+    """Take `subscription`'s messages at the LeanExecutor's slow polls, every SLOW_POLL_PERIOD
+    and all that wait, in order (polled), or each as it arrives (not polled, the default). For an
+    input that nothing downstream waits for at the moment, with a reader queue that holds what
+    arrives between polls (qos.off_loop_input: 1000 messages). Other executors take every
+    message as it arrives either way. Changing the mark wakes the node's executor, which then
+    rebuilds its plan."""
+    if bool(getattr(subscription, POLLED, False)) == polled:
+        return
+    setattr(subscription, POLLED, polled)
+    executor = node.executor
+    if executor is not None:
+        executor.wake()
 
 
 class LeanExecutor(SingleThreadedExecutor):
@@ -109,7 +131,7 @@ class LeanExecutor(SingleThreadedExecutor):
             return None
         wait_set = self._wait_set
         poll_slow, self._slow_due, timeout_sec = plan_wait(time.monotonic(), self._slow_due, timeout_sec,
-                                                           bool(plan.events or plan.services))
+                                                           bool(plan.events or plan.services or plan.polled))
         handles = plan.handles if poll_slow else plan.fast_handles
         entered = []
         try:
@@ -128,6 +150,8 @@ class LeanExecutor(SingleThreadedExecutor):
             for _, sub in plan.subs:
                 wait_set.add_subscription(sub.handle)
             if poll_slow:
+                for _, sub in plan.polled:
+                    wait_set.add_subscription(sub.handle)
                 for _, srv in plan.services:
                     wait_set.add_service(srv.handle)
             for _, tmr in plan.timers:
@@ -163,6 +187,11 @@ class LeanExecutor(SingleThreadedExecutor):
             for pointer, sub in plan.subs:
                 if pointer in ready:
                     self._run_subscription(sub)
+            for pointer, sub in plan.polled if poll_slow else ():
+                if pointer in ready:
+                    for _ in range(POLL_TAKE_LIMIT):
+                        if not self._run_subscription(sub):
+                            break
         ready = wait_set.get_ready_entities("guard_condition")
         if ready and plan.guards:
             for pointer, gc in plan.guards:
@@ -178,7 +207,7 @@ class LeanExecutor(SingleThreadedExecutor):
 
     def _make_plan(self):
         """The plan of all nodes' entities, or None when one needs the stock implementation."""
-        subs, timers, guards, services, events = [], [], [], [], []
+        subs, polled, timers, guards, services, events = [], [], [], [], [], []
         try:
             for node in self.get_nodes():
                 if next(node.clients, None) is not None:
@@ -187,19 +216,20 @@ class LeanExecutor(SingleThreadedExecutor):
                     if type(waitable) is not EventHandler:
                         return None
                     events.append(waitable)
-                subs.extend((s.handle.pointer, s) for s in node.subscriptions)
+                for s in node.subscriptions:
+                    (polled if getattr(s, POLLED, False) else subs).append((s.handle.pointer, s))
                 timers.extend((t.handle.pointer, t) for t in node.timers)
                 guards.extend((g.handle.pointer, g) for g in node.guards)
                 services.extend((v.handle.pointer, v) for v in node.services)
         except InvalidHandle:
             return None
         fast_handles = [e.handle for _, e in subs + timers + guards]
-        handles = fast_handles + [v.handle for _, v in services] + events
-        size = (len(subs), len(guards) + 2, len(timers), 0, len(services), len(events))
+        handles = fast_handles + [s.handle for _, s in polled] + [v.handle for _, v in services] + events
+        size = (len(subs) + len(polled), len(guards) + 2, len(timers), 0, len(services), len(events))
         if self._wait_set is None or size != self._plan_size:
             self._wait_set = _rclpy.WaitSet(*size, self._context.handle)
             self._plan_size = size
-        self._plan = _Plan(subs, timers, guards, services, events, handles, fast_handles, size)
+        self._plan = _Plan(subs, polled, timers, guards, services, events, handles, fast_handles, size)
         return self._plan
 
     def _call(self, callback, *args):
@@ -221,19 +251,21 @@ class LeanExecutor(SingleThreadedExecutor):
             return
         self._call(tmr.callback)
 
-    def _run_subscription(self, sub):
+    def _run_subscription(self, sub) -> bool:
+        """Take one message and call back with it; whether one was taken."""
         try:
             with sub.handle:
                 taken = sub.handle.take_message(sub.msg_type, sub.raw)
         except InvalidHandle:
-            return
+            return False
         if taken is None:
-            return
+            return False
         self.taken += 1
         if sub._callback_type is Subscription.CallbackType.MessageOnly:
             self._call(sub.callback, taken[0])
         else:
             self._call(sub.callback, *taken)
+        return True
 
     def _run_service(self, srv):
         try:

@@ -8,7 +8,9 @@ Publishes   imu/data_raw (sensor_msgs/Imu, reliable: it serves sensor-data (best
 One sample per plant state, stamped with the state's stamp. A re-sent state (the lockstep
 plant waiting for a torque) is answered with the same sample again, not a new noise draw.
 While no reader is matched, states wait unsampled, as bytes (backlog.py), and are sampled in
-order when a reader appears or LIMIT of them wait: the samples are the same.
+order when a reader appears or LIMIT of them wait: the samples are the same. Then the node also
+takes its states at the executor's slow polls (every 0.1 s, all that wait: executors.set_polled),
+not each as it arrives; a reader is served from the first poll after it matched.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from sensor_msgs.msg import Imu, JointState
 from dicycle_common.output_gate import OutputGate
 from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 from dicycle_common.cdr import CdrError, decoder, header_stamp, light_types, serialize
+from dicycle_common.executors import set_polled
 from dicycle_common.log_throttle import LogThrottle
 
 from .config import IMU_PARAMETERS, SENSOR_PARAMETERS, ImuNodeConfig
@@ -51,8 +54,7 @@ class ImuNode(Node):
                         if self.cfg.publish_encoder else None)
         # subscribes to state (the plant's start gate counts it) once its outputs have their readers
         self.gate = OutputGate(self, self.cfg.wait_readers, {"imu/data_raw": self.pub, "wheel_encoder": self.enc_pub},
-                               lambda: self.create_subscription(PlantState, "state", self._on_state, reliable,
-                                                                raw=True))
+                               lambda: self._subscribe_state(reliable))
         # the loop's messages go out as CDR bytes of light messages (dicycle_common.wire)
         self.types = light_types(Imu, JointState)
         self.build_imu = imu_message_builder(self.cfg.frame_id, self.accel_var, self.rate_var, self.types)
@@ -65,6 +67,9 @@ class ImuNode(Node):
             f"imu on the {self.cfg.mount.body} at {self.cfg.mount.distance:g} m, seed {self.cfg.imu.seed}, "
             f"{self.cfg.imu.rate:g} Hz, frame_id {self.cfg.frame_id}")
 
+    def _subscribe_state(self, qos) -> None:
+        self.state_sub = self.create_subscription(PlantState, "state", self._on_state, qos, raw=True)
+
     def _on_state(self, data: bytes):
         """A state's CDR bytes: kept for sampling; sampled now, and published, if a reader waits."""
         stamp = header_stamp(data)
@@ -76,6 +81,8 @@ class ImuNode(Node):
             self.backlog.add(data)
         imu_readers = self.pub.get_subscription_count()
         encoder_readers = self.enc_pub.get_subscription_count() if self.enc_pub is not None else 0
+        # a wake-up per state costs more than its take; with nobody reading, states can wait a poll
+        set_polled(self, self.state_sub, not (imu_readers or encoder_readers))
         if (imu_readers or encoder_readers) and self.backlog.drain() is not None:
             self._publish(imu_readers, encoder_readers)
 

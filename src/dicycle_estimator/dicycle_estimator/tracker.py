@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -80,8 +81,8 @@ def pitch_orientation(theta: float, body_sensor: tuple) -> tuple:
     return (c * bx + s * bz, c * by + s * bw, c * bz - s * bx, c * bw - s * by)
 
 
-@dataclass(frozen=True)
-class Estimate:
+# a NamedTuple: immutable, and built per sample in a third of a frozen dataclass's time (timeit)
+class Estimate(NamedTuple):
     stamp_ns: int
     theta: float                 # [rad]
     theta_rate: float            # [rad/s]
