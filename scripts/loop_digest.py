@@ -7,7 +7,9 @@ leaves every run bit-identical.
 
 Per bag and per loop topic: the number of messages and a SHA-256 over their decoded fields
 (repr, exact for floats) in (header stamp, fields) order, so the arrival order does not count;
-the serialized bytes are not compared because CDR padding bytes are left uninitialised. Excluded: /diagnostics
+the serialized bytes are not compared because CDR padding bytes are left uninitialised. A message
+that comes again unchanged (the lockstep plant re-sends a state left unanswered for resend_period,
+and the IMUs answer it again) counts once, as in state.csv. Excluded: /diagnostics
 (wall times); the WheelTorque token (drawn afresh per run)
 and the ControllerStatus estimate_age (wall time) are zeroed. --compare exits 1 when any bag or topic differs.
 """
@@ -45,13 +47,21 @@ def bag_digest(bag) -> dict:
             continue
         stamp = header_stamp_ns(msg.raw) if msg.msgtype != "rosgraph_msgs/msg/Clock" else 0
         rows.setdefault(msg.topic, []).append((stamp, _payload(msg)))
+    return topic_digests(rows)
+
+
+def topic_digests(rows: dict) -> dict:
+    """{topic: [(stamp [ns], payload bytes), ...]} -> {topic: {"count": n, "sha256": hex}}, in
+    (stamp, payload) order; a message that comes again unchanged counts once (module docstring),
+    one with the same stamp and other fields counts apart."""
     out = {}
     for topic, items in sorted(rows.items()):
         h = hashlib.sha256()
-        for stamp, payload in sorted(items):
+        distinct = sorted(set(items))
+        for stamp, payload in distinct:
             h.update(stamp.to_bytes(8, "little", signed=True))
             h.update(payload)
-        out[topic] = {"count": len(items), "sha256": h.hexdigest()}
+        out[topic] = {"count": len(distinct), "sha256": h.hexdigest()}
     return out
 
 

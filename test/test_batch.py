@@ -6,7 +6,7 @@ import json
 import pytest
 
 import experiment
-from loop_digest import bag_digest
+from loop_digest import bag_digest, topic_digests
 from ros_helpers import finish, graph_process
 
 from dicycle_analysis.bags import read_messages
@@ -21,7 +21,8 @@ LOOP_TOPICS = {"/state", "/clock", "/imu/data_raw", "/rider/imu/data_raw", "/whe
 def test_the_batch_engine_reproduces_the_graph_bit_for_bit(tmp_path, condition):
     """Subject A, repeat 1 of each condition through the node graph and through the batch
     engine: every field of every message on every loop topic (decoded, in stamp order) agrees;
-    only the wall-time estimate_age and the token (drawn per run) are left out."""
+    only the wall-time estimate_age and the token (drawn per run) are left out, and a message
+    the graph re-sent unchanged counts once (test below)."""
     runs = {engine: experiment.run("A", condition, 1, str(tmp_path / engine), engine=engine)
             for engine in ("graph", "batch")}
     for engine, entry in runs.items():
@@ -41,6 +42,22 @@ def test_the_digest_tells_a_changed_run_apart(tmp_path):
     da, db = (bag_digest(tmp_path / d / e["bag"]) for d, e in (("one", a), ("two", b)))
     assert da["/clock"] == db["/clock"]
     assert da["/imu/data_raw"] != db["/imu/data_raw"] and da["/state"] != db["/state"]
+
+
+def test_a_re_sent_message_counts_once_and_a_changed_one_apart():
+    """The graph's plant re-sends a state that waited resend_period (0.2 s) for its torque, as
+    a start-up under load can make it (seen in CI: the controller's first answer took 0.29 s),
+    and the IMUs answer it again: the bag then holds the same messages twice, state.csv once.
+    The digest counts such a repeat once; a message with the same stamp and other fields is a
+    difference."""
+    run = {"/state": [(0, b"s0"), (10, b"s1"), (20, b"s2")], "/tilt": [(0, b"t0"), (10, b"t1")]}
+    resent = {"/state": [(0, b"s0"), (0, b"s0"), (10, b"s1"), (20, b"s2")],
+              "/tilt": [(10, b"t1"), (0, b"t0")]}
+    changed = {"/state": [(0, b"s0"), (0, b"s0'"), (10, b"s1"), (20, b"s2")], "/tilt": run["/tilt"]}
+    assert topic_digests(resent) == topic_digests(run)
+    assert topic_digests(changed)["/state"]["count"] == 4
+    assert topic_digests(changed)["/state"] != topic_digests(run)["/state"]
+    assert topic_digests(changed)["/tilt"] == topic_digests(run)["/tilt"]
 
 
 def test_a_fall_is_a_fall_in_the_batch_engine_too(tmp_path):
