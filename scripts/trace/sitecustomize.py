@@ -2,8 +2,10 @@
 
 Wraps rclpy's Publisher.publish and the LeanExecutor's callback call to log, per message,
 (kind, topic or callback, header stamp [ns], wall start [s], wall end [s]) with the system-wide
-monotonic clock, and writes the log to $DICYCLE_TRACE_DIR/<pid>.json at exit. Adds about 10 us
-per message; a development tool, not part of the nodes.
+monotonic clock, and writes the log to $DICYCLE_TRACE_DIR/<pid>.json at exit (also at the
+os._exit that ends a node's process, node_main.py). The loop's messages travel as CDR bytes
+(dicycle_common.wire): their stamps are read from the bytes. Adds about 10 us per message; a
+development tool, not part of the nodes.
 """
 import atexit
 import json
@@ -15,6 +17,10 @@ _LOG = []
 
 
 def _stamp(msg) -> int:
+    if isinstance(msg, (bytes, bytearray, memoryview)):      # CDR: a Header's stamp, or a Clock's
+        from dicycle_common.cdr import header_stamp
+        stamp = header_stamp(msg)
+        return -1 if stamp is None else stamp[0] * 1_000_000_000 + stamp[1]
     header = getattr(msg, "header", None)
     stamp = getattr(header, "stamp", None) or getattr(msg, "clock", None)
     return -1 if stamp is None else stamp.sec * 1_000_000_000 + stamp.nanosec
@@ -58,6 +64,12 @@ def _install():
         with open(os.path.join(_DIR, f"{os.getpid()}.json"), "w", encoding="utf-8") as fh:
             json.dump(_LOG, fh)
     atexit.register(dump)
+    exit_ = os._exit                 # node_main ends a node's process with os._exit: dump first
+
+    def dumping_exit(code):
+        dump()
+        exit_(code)
+    os._exit = dumping_exit
 
 
 if _DIR:
