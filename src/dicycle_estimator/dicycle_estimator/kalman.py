@@ -129,6 +129,12 @@ def accel_tilt(f) -> float:
     return math.atan2(-f[0], f[2])
 
 
+def measures_tilt(f) -> bool:
+    """Whether the specific force f [m/s^2] has a pitch-plane part: f_x^2 + f_z^2 > 0 (its square
+    may underflow). Without one (the sensor's y axis vertical) there is no tilt to measure."""
+    return f[0] * f[0] + f[2] * f[2] != 0.0
+
+
 def accel_tilt_variance(f, noise: KalmanNoise) -> float:
     """R for one accelerometer sample [rad^2] (see module docstring)."""
     norm2 = f[0] * f[0] + f[2] * f[2]
@@ -392,7 +398,7 @@ class TiltKalman:
         f = self.lever_compensated(np.asarray(f, dtype=float))
         e = abs(math.sqrt(float(np.dot(f, f))) - GRAVITY)
         f = f.tolist()          # the scalar formulas on floats: the same IEEE operations, cheaper
-        if f[0] * f[0] + f[2] * f[2] == 0.0:      # nothing in the pitch plane: no tilt to measure, R infinite
+        if not measures_tilt(f):                 # R would be infinite (module docstring)
             return UpdateResult(False, math.nan, math.nan, e, "sideways")
         z = accel_tilt(f)
         r_sensor = accel_tilt_variance(f, self.noise)

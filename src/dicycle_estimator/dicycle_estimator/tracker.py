@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .kalman import measures_tilt
 from .sensors import SensorError
 
 NS = 1_000_000_000
@@ -160,7 +161,7 @@ class TiltTracker:
             self.counters.resets += 1
             filt.reset()
         if not filt.initialised:
-            if f[0] * f[0] + f[2] * f[2] == 0.0:
+            if not measures_tilt(f):
                 return self._drop("accelerometer without a pitch-plane component: no tilt to start from")
             filt.initialise(f, speed)
             self.last_ns = stamp_ns

@@ -137,7 +137,7 @@ class Simulator:
                 float(equations.energy(self.x, p, path)))
 
     def _compute_outputs(self) -> dict:
-        # on Python floats: the same IEEE operations as on numpy's scalars, a third of the time
+        # on Python floats: the same IEEE operations as on numpy's scalars, in half the time
         x, n, inputs = self.x.tolist(), self.n, self.inputs.tolist()
         acc, w, energy_now = self._path_accelerations_energy()
         du, ddu = x[n], acc[0]
