@@ -2,8 +2,8 @@
 """The hollow loop: the graph's topology without its work, the floor of CPU per period.
 
 Five processes take and publish what the lockstep graph's five nodes take and publish each
-period: the same topics, message types, QoS, readers, extra subscriptions and 10 ms pairing
-timers, and messages of the same shape (built once by the nodes' own builders, taken and sent as CDR
+period: the same topics, message types, QoS, readers, extra subscriptions, the wheel encoder
+as a side input (executors.SideInput) and the timers, and messages of the same shape (built once by the nodes' own builders, taken and sent as CDR
 bytes as the nodes do: dicycle_common.wire). They compute
 nothing: the plant answers a torque with the next state, the frame IMU a state with its encoder
 sample and Imu, the rider IMU takes the state and publishes nothing (no reader, as in the graph),
@@ -49,9 +49,15 @@ class Meter:
         return f"HOLLOW {role} CPU_MS {(self.last[1] - self.first[1]) / periods * 1e3:.4f} PERIODS {periods}"
 
 
-def paired(meter: Meter, answer):
-    """on_side(kind) -> a callback: once both kinds of message of a step are in, answer(step)."""
+def paired(meter: Meter, answer, side):
+    """on_side(kind) -> a callback: once both kinds of message of a step are in, answer(step).
+    The side kind ("encoder") is a SideInput once set_side_input gave it, as in the nodes: taken when
+    the other kind comes, waited on for itself only while a step waits for it."""
     pending = {}
+    inputs = {}
+
+    def set_side_input(side_input):
+        inputs["side"] = side_input
 
     def on_side(kind):
         def callback(msg):
@@ -61,15 +67,22 @@ def paired(meter: Meter, answer):
             del pending[step]
             meter.saw(step)
             answer(step)
-        return callback
-    return on_side
+
+        def with_side_input(msg):
+            side_input = inputs["side"]
+            if kind != side:
+                side_input.take()
+            callback(msg)
+            side_input.wait_for(bool(pending))
+        return with_side_input
+    return on_side, set_side_input
 
 
 def role_main(role: str, seconds: float) -> int:
     import rclpy
     from builtin_interfaces.msg import Time
     from diagnostic_msgs.msg import DiagnosticArray
-    from dicycle_common.executors import make_executor, set_polled
+    from dicycle_common.executors import SideInput, make_executor, set_polled
     from dicycle_common.qos import off_loop_input, reliable_input, reliable_output
     from dicycle_common.cdr import light_types
     from dicycle_common.wire import publish_cdr, subscribe_cdr
@@ -147,19 +160,19 @@ def role_main(role: str, seconds: float) -> int:
         node.create_publisher(Imu, "imu/data", out)
         tilt = light.TiltEstimate(state_names=["theta", "gyro_bias"], covariance=[1e-4, 0.0, 0.0, 1e-6],
                                   filter_name="kalman")
-        on_side = paired(meter, lambda step: publish_cdr(tilt_pub, stamped(tilt, step)))
+        on_side, set_side_input = paired(meter, lambda step: publish_cdr(tilt_pub, stamped(tilt, step)), "encoder")
         subscribe_cdr(node, Imu, "imu/data_raw", on_side("imu"), qos_profile_sensor_data)
-        subscribe_cdr(node, JointState, "wheel_encoder", on_side("encoder"), inp)
-        node.create_timer(0.01, lambda: None)
+        set_side_input(SideInput(node, subscribe_cdr(node, JointState, "wheel_encoder", on_side("encoder"), inp)))
+        node.create_timer(0.01, lambda: None).cancel()     # the pairing timer: on only while a sample waits
     else:
         torque_pub = node.create_publisher(WheelTorque, "wheel_torque", out)
         node.create_publisher(ControllerStatus, "controller_status", out)
         cmd = SimpleNamespace(torque=0.0, current=0.0, state=2)
         tilt_in = light.TiltEstimate()
-        on_side = paired(meter, lambda step: publish_cdr(
-            torque_pub, torque_message(stamped(tilt_in, step).header, cmd, 12345, light)))
+        on_side, set_side_input = paired(meter, lambda step: publish_cdr(
+            torque_pub, torque_message(stamped(tilt_in, step).header, cmd, 12345, light)), "encoder")
         subscribe_cdr(node, TiltEstimate, "tilt", on_side("tilt"), inp)
-        subscribe_cdr(node, JointState, "wheel_encoder", on_side("encoder"), inp)
+        set_side_input(SideInput(node, subscribe_cdr(node, JointState, "wheel_encoder", on_side("encoder"), inp)))
         node.create_subscription(Bool, "mat_pressed", lambda msg: None, inp)
         node.create_subscription(UInt8, "mat_load", lambda msg: None, inp)
         node.create_subscription(RiderTorque, "rider_torque", lambda msg: None, inp)

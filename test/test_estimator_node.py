@@ -142,8 +142,8 @@ def test_lockstep_graph_estimates_every_state_with_its_stamp(tmp_path):
 
 
 class RawPublisher(Node):
-    def __init__(self):
-        super().__init__("raw_publisher")
+    def __init__(self, namespace=""):
+        super().__init__("raw_publisher", namespace=namespace)
         self.pub = self.create_publisher(Imu, "imu/data_raw", qos_profile_sensor_data)
         self.tilts, self.probes = [], []
         self.create_subscription(TiltEstimate, "tilt", self._on_tilt, QOS)
@@ -188,6 +188,62 @@ def test_nan_and_backward_stamps_are_dropped_counted_and_reset(tmp_path):
     assert node.tilts[21].filter_name == "complementary"
     text = log.read_text()
     assert "dropped an Imu sample: non-finite" in text and "filter reset" in text
+
+
+def test_an_imu_sample_waits_for_its_encoder_sample_whichever_of_the_two_comes_first():
+    """The estimator takes the wheel encoder as a side input (executors.SideInput): taken when the
+    Imu comes, waited on only while an Imu waits for it. An Imu sample whose encoder sample comes
+    after it waits for it (encoder_wait), has the encoder wake the node, and is estimated by the
+    aided filter like one whose encoder sample came first. The node runs in this process on the
+    LeanExecutor, so the side input's marks can be read."""
+    from dicycle_common.executors import POLLED, LeanExecutor
+    from dicycle_estimator.estimator_node import EstimatorNode
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+    ns_ = f"/side_{os.getpid()}"
+    node = RawPublisher(namespace=ns_)
+    enc_pub = node.create_publisher(JointState, "wheel_encoder", QOS)
+    est = EstimatorNode(namespace=ns_, parameter_overrides=[Parameter("encoder_wait", value=10.0)])
+    executor = LeanExecutor()
+    executor.add_node(node)
+    executor.add_node(est)
+
+    def send_encoder(stamp_ns):
+        msg = JointState(name=["wheel"], position=[0.0], velocity=[0.0])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        enc_pub.publish(msg)
+
+    def until(condition, timeout):
+        return spin_until(node, condition, timeout, executor)
+    try:
+        assert until(lambda: node.pub.get_subscription_count() >= 1 and enc_pub.get_subscription_count() >= 1
+                     and node.count_publishers("tilt") >= 1, timeout=30.0)
+        for i in range(100):                          # until an estimate reaches us
+            send_encoder(PROBE_NS + i * PERIOD_NS)
+            node.send(PROBE_NS + i * PERIOD_NS)
+            if until(lambda: node.probes, timeout=0.2):
+                break
+        assert node.probes
+        woken = est.encoder.woken
+        for k in range(12):
+            if k % 2:
+                node.send(k * PERIOD_NS)              # the encoder sample comes later: the Imu waits
+                assert not until(lambda: len(node.tilts) > k, timeout=0.3)
+                assert not getattr(est.encoder.subscription, POLLED) and not est.flush_timer.is_canceled()
+                send_encoder(k * PERIOD_NS)
+            else:
+                send_encoder(k * PERIOD_NS)
+                node.send(k * PERIOD_NS)
+            assert until(lambda: len(node.tilts) > k, timeout=10.0)
+            assert getattr(est.encoder.subscription, POLLED) and est.flush_timer.is_canceled()
+        assert est.encoder.woken - woken >= 6         # each late encoder sample woke the node
+    finally:
+        executor.remove_node(est)
+        executor.remove_node(node)
+        est.destroy_node()
+        node.destroy_node()
+    assert [ns(t.header.stamp) for t in node.tilts] == [k * PERIOD_NS for k in range(12)]
+    assert all(list(t.state_names) == ["theta", "gyro_bias", "speed", "accel"] for t in node.tilts)
 
 
 def varied_state(k):

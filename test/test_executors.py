@@ -7,7 +7,7 @@ import pytest
 from ros_helpers import spin_until
 
 import rclpy
-from dicycle_common.executors import SLOW_POLL_PERIOD, LeanExecutor, make_executor, set_polled
+from dicycle_common.executors import SLOW_POLL_PERIOD, LeanExecutor, SideInput, make_executor, set_polled
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -89,6 +89,47 @@ def test_a_polled_subscription_takes_everything_waiting_at_one_poll_in_order(con
     waits = lean.waits
     assert spin_both(lean, stock, lambda: len(got) == 320)
     assert got == list(range(320)) and lean.waits - waits >= 20     # one message a wait again
+
+
+def test_a_side_input_is_taken_by_its_node_and_waited_on_only_while_a_sample_needs_it(context):
+    """The encoder beside the Imu: polled, its messages are taken by take() in order without the
+    executor spinning; wait_for(True) has each wake the executor again, wait_for(False) polls again.
+    Under rclpy's own executor it is an ordinary subscription and take() takes nothing."""
+    node, peer, lean, stock = pair(context, "side")
+    got = []
+    side = SideInput(node, node.create_subscription(Int32, "side", lambda m: got.append(m.data), RELIABLE))
+    pub = peer.create_publisher(Int32, "side", RELIABLE)
+    assert spin_both(lean, stock, lambda: matched(pub))
+    for i in range(20):
+        pub.publish(Int32(data=i))
+    waits, taken = lean.waits, []
+    deadline = time.monotonic() + 10.0
+    while len(got) < 20 and time.monotonic() < deadline:
+        taken.append(side.take())
+        stock.spin_once(timeout_sec=0.01)
+    assert got == list(range(20)) and sum(taken) == 20 and lean.waits == waits
+    assert side.woken == 0
+    side.wait_for(True)
+    side.wait_for(True)
+    assert side.woken == 1                          # counted once per change to waiting
+    for i in range(20, 40):
+        pub.publish(Int32(data=i))
+    waits = lean.waits
+    assert spin_both(lean, stock, lambda: len(got) == 40)
+    assert got == list(range(40)) and lean.waits - waits >= 20     # each message wakes it
+    side.wait_for(False)
+    pub.publish(Int32(data=40))
+    assert spin_both(lean, stock, lambda: side.take() == 1 or 40 in got)
+    assert got == list(range(41))
+
+    plain = Node("side_plain", context=context)
+    stock.add_node(plain)
+    seen = []
+    other = SideInput(plain, plain.create_subscription(Int32, "side", lambda m: seen.append(m.data), RELIABLE))
+    assert spin_both(lean, stock, lambda: matched(pub, 2))
+    pub.publish(Int32(data=41))
+    assert spin_both(lean, stock, lambda: 41 in seen)
+    assert other.take() == 0 and seen == [41]
 
 
 def test_timers_fire_at_their_period_and_a_cancelled_timer_stops(context):

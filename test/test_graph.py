@@ -196,6 +196,65 @@ def test_power_up_is_refused_outside_the_start_limit(tmp_path):
     assert node.torques and all(t.torque == 0.0 for t in node.torques)
 
 
+class SideFeeder(Node):
+    """Sends tilt and wheel_encoder samples of a stamp in either order; keeps the controller's
+    status by stamp [ns]."""
+
+    def __init__(self, name):
+        super().__init__(name)
+        from sensor_msgs.msg import JointState
+        self.JointState = JointState
+        self.tilt_pub = self.create_publisher(TiltEstimate, "tilt", QOS)
+        self.enc_pub = self.create_publisher(JointState, "wheel_encoder", QOS)
+        self.status = {}
+        self.create_subscription(ControllerStatus, "controller_status",
+                                 lambda m: self.status.__setitem__(ns(m.header.stamp), m), QOS)
+
+    def send_tilt(self, k):
+        msg = TiltEstimate(theta=0.01, theta_rate=0.0)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 10_000_000, 1_000_000_000)
+        self.tilt_pub.publish(msg)
+
+    def send_encoder(self, k, phi_dot):
+        msg = self.JointState(name=["wheel"], position=[0.0], velocity=[phi_dot])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 10_000_000, 1_000_000_000)
+        self.enc_pub.publish(msg)
+
+
+def test_a_tilt_is_answered_with_the_speed_of_its_stamp_whichever_of_the_two_comes_first(tmp_path):
+    """The controller takes the wheel encoder as a side input (executors.SideInput: taken when the
+    tilt comes). A tilt whose encoder sample comes after it waits for it (encoder_wait) and is then
+    answered with that sample's speed, like one whose encoder sample came first."""
+    node = SideFeeder("side_feeder")
+    log = tmp_path / "controller.log"
+    try:
+        with node_process("dicycle_controller", "controller", [("encoder_wait", 10.0)], log_path=log):
+            assert spin_until(node, lambda: node.tilt_pub.get_subscription_count() >= 1
+                              and node.enc_pub.get_subscription_count() >= 1
+                              and node.count_publishers("controller_status") >= 1, timeout=30.0)
+            for _ in range(100):                     # until the controller's status reaches us
+                node.send_encoder(0, 0.5)
+                node.send_tilt(0)
+                if spin_until(node, lambda: 0 in node.status, timeout=0.2):
+                    break
+            assert 0 in node.status, log.read_text()
+            for k in range(1, 13):
+                if k % 2:
+                    node.send_tilt(k)                # the encoder sample comes later: the tilt waits
+                    assert not spin_until(node, lambda: k * 10_000_000 in node.status, timeout=0.3)
+                    node.send_encoder(k, 0.5 * (k + 1))
+                else:
+                    node.send_encoder(k, 0.5 * (k + 1))
+                    node.send_tilt(k)
+                assert spin_until(node, lambda: k * 10_000_000 in node.status, timeout=10.0), log.read_text()
+    finally:
+        node.destroy_node()
+    radius = node.status[0].wheel_speed / 0.5
+    assert radius > 0
+    for k in range(1, 13):
+        assert node.status[k * 10_000_000].wheel_speed == pytest.approx(0.5 * (k + 1) * radius, rel=1e-12), k
+
+
 def test_a_nan_estimate_never_reaches_the_motor(tmp_path):
     class Feeder(Node):
         def __init__(self):

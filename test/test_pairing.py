@@ -4,9 +4,11 @@ from dicycle_common.pairing import StampPairing
 
 def test_samples_wait_for_their_side_sample_in_order_and_the_first_decides_absence():
     p = StampPairing(wait=0.5)
-    assert p.add(10, "a", now=0.0) == [] and p.add(20, "b", now=0.01) == []
-    assert p.add_side(10, 1.5, now=0.02) == [("a", 1.5)] and p.present is True
+    assert not p.waiting
+    assert p.add(10, "a", now=0.0) == [] and p.add(20, "b", now=0.01) == [] and p.waiting
+    assert p.add_side(10, 1.5, now=0.02) == [("a", 1.5)] and p.present is True and p.waiting
     assert p.release(now=0.6, expire=True) == [("b", None)]          # b waited 0.5 s in vain
+    assert not p.waiting
     assert p.add(30, "c", now=0.7) == [] and p.add_side(30, 2.0, now=0.7) == [("c", 2.0)]
 
 

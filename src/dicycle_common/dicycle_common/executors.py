@@ -79,6 +79,37 @@ def set_polled(node, subscription, polled: bool) -> None:
         executor.wake()
 
 
+class SideInput:
+    """A subscription read beside another input: the wheel encoder, whose sample the estimator
+    pairs with the Imu and the controller with the tilt of the same stamp. On the LeanExecutor
+    it is polled (set_polled), and the node takes what waits on it when the input that needs it
+    arrives (``take``); it is waited on for itself only while a sample still waits for it
+    (``wait_for``). The encoder then wakes nobody: its sample, published just before the Imu,
+    is already there when the Imu or the tilt comes. Under other executors it is an ordinary
+    subscription and ``take`` takes nothing."""
+
+    def __init__(self, node, subscription):
+        self.node, self.subscription = node, subscription
+        self.woken = 0                      # times a sample had to wait for it [count]
+        set_polled(node, subscription, True)
+
+    def take(self) -> int:
+        """Call back with every message waiting now, in order, without waiting; how many."""
+        executor = self.node.executor
+        if not isinstance(executor, LeanExecutor):
+            return 0
+        taken = 0
+        while taken < POLL_TAKE_LIMIT and executor._run_subscription(self.subscription):
+            taken += 1
+        return taken
+
+    def wait_for(self, waiting: bool) -> None:
+        """Wake on each message while `waiting` (a sample waits for its side sample), else poll."""
+        if waiting and getattr(self.subscription, POLLED, False):
+            self.woken += 1
+        set_polled(self.node, self.subscription, not waiting)
+
+
 class LeanExecutor(SingleThreadedExecutor):
     """SingleThreadedExecutor without its per-spin Python bookkeeping (see module docstring).
 

@@ -21,6 +21,11 @@ class StampPairing:
         self._side = OrderedDict()       # stamp_ns -> value
         self._pending = deque()          # (wall arrival [s], stamp_ns, item)
 
+    @property
+    def waiting(self) -> bool:
+        """Whether a sample waits for its side sample."""
+        return bool(self._pending)
+
     def add_side(self, stamp_ns: int, value, now: float) -> list:
         self.present = True
         self._side[stamp_ns] = value

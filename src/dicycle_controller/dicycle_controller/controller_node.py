@@ -12,7 +12,9 @@ plant integrates that period with it). While no estimate arrives for estimate_ti
 the watchdog moves the supervisor to SAFE_STOP and the node answers the plant's /clock
 instead, ramping the torque to 0, so the rest of the graph keeps running. The /clock
 subscription exists only while the estimate is stale: on a healthy loop it would wake the
-node every period for nothing (measured: 15 % of the lockstep loop rate).
+node every period for nothing (measured: 15 % of the lockstep loop rate). For the same reason
+the wheel encoder is a side input (executors.SideInput): taken when the tilt arrives, and
+waited on for itself only while a tilt waits for it or the estimate is stale.
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ from dicycle_common.controller_states import BALANCED
 from dicycle_common.pairing import StampPairing
 from dicycle_common.ros_params import declare_from_table, package_defaults
 from dicycle_common.cdr import light_types
+from dicycle_common.executors import SideInput
 from dicycle_common.wire import publish_cdr, subscribe_cdr
 from rcl_interfaces.msg import SetParametersResult
 from dicycle_common.node_main import node_main
@@ -68,20 +71,19 @@ class ControllerNode(Node):
         self.plant_seen = False             # a wheel_torque reader was matched once
         self.run_over = False
 
-        reliable = reliable_input()
+        reliable = self.reliable = reliable_input()
         # the loop's messages as CDR bytes of light messages (dicycle_common.wire)
         self.types = light_types(WheelTorque, ControllerStatus)
         self.torque_pub = self.create_publisher(WheelTorque, "wheel_torque", reliable_output())
         self.status_pub = self.create_publisher(ControllerStatus, "controller_status", reliable_output())
         wanted = parse_wait_readers(self.values["wait_readers"], ("wheel_torque", "controller_status"))
+        self.encoder = None                 # SideInput, once the inputs are open
+        self.clock_sub = None               # /clock, only while the estimate is stale
         self.gate = OutputGate(self, wanted, {"wheel_torque": self.torque_pub, "controller_status": self.status_pub},
-                               lambda: (subscribe_cdr(self, TiltEstimate, "tilt", self._on_tilt, reliable),
-                                        subscribe_cdr(self, JointState, "wheel_encoder", self._on_encoder, reliable)))
+                               self._open_inputs)
         self.create_subscription(Bool, "mat_pressed", self._on_mat, reliable)
         self.create_subscription(UInt8, "mat_load", self._on_mat_load, reliable)
         self.create_subscription(RiderTorque, "rider_torque", self._on_rider, reliable)
-        self.reliable = reliable
-        self.clock_sub = None               # /clock, only while the estimate is stale
         self.create_service(SetBool, "~/set_power", self._on_set_power)
         self.watchdog_period = 0.02
         self.create_timer(self.watchdog_period, self._watchdog)
@@ -105,6 +107,17 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     # ---- inputs ---------------------------------------------------------------------------
+    def _open_inputs(self):
+        subscribe_cdr(self, TiltEstimate, "tilt", self._on_tilt, self.reliable)
+        self.encoder = SideInput(self, subscribe_cdr(self, JointState, "wheel_encoder", self._on_encoder,
+                                                     self.reliable))
+
+    def _wait_for_encoder(self):
+        """Each encoder sample as it comes while a tilt waits for one or the estimate is stale (the
+        watchdog's commands use the latest speed), else taken with the next tilt."""
+        if self.encoder is not None:
+            self.encoder.wait_for(self.pairing.waiting or self.clock_sub is not None)
+
     def _on_mat(self, msg: Bool):
         self.mat = bool(msg.data)
 
@@ -120,13 +133,16 @@ class ControllerNode(Node):
         phi_dot = msg.velocity[0]
         self.latest_speed = (phi_dot * self.cfg.wheel_radius, phi_dot)
         self._control_all(self.pairing.add_side(stamp_ns(msg.header.stamp), self.latest_speed, time.monotonic()))
+        self._wait_for_encoder()
 
     def _on_tilt(self, msg: TiltEstimate):
         self.last_estimate_wall = time.monotonic()
         if self.clock_sub is not None:
             self.destroy_subscription(self.clock_sub)
             self.clock_sub = None
+        self.encoder.take()                 # the encoder samples that came before this tilt
         self._control_all(self.pairing.add(stamp_ns(msg.header.stamp), msg, self.last_estimate_wall))
+        self._wait_for_encoder()
 
     def _release_expired(self):
         undecided = self.pairing.present is None
@@ -135,6 +151,7 @@ class ControllerNode(Node):
             self.get_logger().info(f"no wheel_encoder within encoder_wait = {self.cfg.encoder_wait} s: "
                                    "wheel speed taken as 0 until one arrives (k4 and push-back need it)")
         self._control_all(ready)
+        self._wait_for_encoder()
 
     def _control_all(self, ready):
         for msg, speed in ready:
@@ -167,6 +184,7 @@ class ControllerNode(Node):
         if self.clock_sub is None and self._stale():
             # the lockstep plant re-sends its waiting state and clock every resend_period
             self.clock_sub = self.create_subscription(Clock, "/clock", self._on_clock, self.reliable)
+            self._wait_for_encoder()
         if self.core.supervisor.state in BALANCED and self._stale() and self._plant_gone():
             # the run is over, not the estimator: the plant stopped taking commands
             if not self.run_over:

@@ -6,7 +6,9 @@ Publishes   tilt (dicycle_msgs/TiltEstimate), imu/data (sensor_msgs/Imu with ori
 
 Drops in where imu_tools' filters are used (imu/data_raw -> imu/data). All filtering is in
 TiltTracker; this node converts messages, pairs each IMU sample with the encoder sample of
-the same stamp (waiting at most ``encoder_wait`` of wall time), and publishes.
+the same stamp (waiting at most ``encoder_wait`` of wall time), and publishes. The encoder is
+a side input (executors.SideInput): taken when the Imu arrives, waited on only while an Imu
+waits for it, and so is the timer that lets a sample go after ``encoder_wait``.
 """
 from __future__ import annotations
 
@@ -26,6 +28,7 @@ from dicycle_common.output_gate import OutputGate, parse_wait_readers
 from dicycle_common.pairing import StampPairing
 from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 from dicycle_common.cdr import light_types
+from dicycle_common.executors import SideInput
 from dicycle_common.log_throttle import LogThrottle
 from dicycle_common.wire import publish_cdr, subscribe_cdr
 
@@ -66,8 +69,11 @@ class EstimatorNode(Node):
     def _open_inputs(self):
         subscribe_cdr(self, Imu, "imu/data_raw", self._on_imu, qos_profile_sensor_data)
         if self.wants_encoder:
-            subscribe_cdr(self, JointState, "wheel_encoder", self._on_encoder, self._reliable)
-            self.create_timer(0.01, self._flush_expired)
+            self.encoder = SideInput(self, subscribe_cdr(self, JointState, "wheel_encoder", self._on_encoder,
+                                                         self._reliable))
+            self.flush_timer = self.create_timer(0.01, self._flush_expired)
+            self.flush_timer.cancel()        # runs only while an Imu sample waits (_wait_for_encoder)
+            self.flushing = False
 
     def _on_encoder(self, msg: JointState):
         if not msg.velocity or not math.isfinite(msg.velocity[0]):
@@ -80,12 +86,15 @@ class EstimatorNode(Node):
                                    + (" (tilt and bias carried over)" if self.pairing.present is False else ""))
         self._process_all(self.pairing.add_side(stamp_ns(msg.header.stamp), msg.velocity[0] * self.cfg.wheel_radius,
                                                 time.monotonic()))
+        self._wait_for_encoder()
 
     def _on_imu(self, msg: Imu):
         if not self.wants_encoder:
             self._process(msg, None)
             return
+        self.encoder.take()                  # the encoder samples that came before this Imu
         self._process_all(self.pairing.add(stamp_ns(msg.header.stamp), msg, time.monotonic()))
+        self._wait_for_encoder()
 
     def _flush_expired(self):
         undecided = self.pairing.present is None
@@ -94,6 +103,14 @@ class EstimatorNode(Node):
             self.get_logger().info(f"no wheel_encoder within encoder_wait = {self.cfg.encoder_wait} s "
                                    "of the first IMU sample: IMU-only until one arrives")
         self._process_all(ready)
+        self._wait_for_encoder()
+
+    def _wait_for_encoder(self):
+        waiting = self.pairing.waiting
+        self.encoder.wait_for(waiting)
+        if waiting != self.flushing:
+            self.flushing = waiting
+            (self.flush_timer.reset if waiting else self.flush_timer.cancel)()
 
     def _process_all(self, ready):
         for msg, speed in ready:
