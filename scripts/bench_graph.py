@@ -16,7 +16,7 @@ on the same executor.
     process per run (--fresh), in the same run, and whether both gave the same runs
     (--protocol-subjects shrinks it, '' skips it);
 (f) scripts/bench_realtime.py: 60 s realtime idle and under two busy loops, with and without
-    --realtime-priority (--realtime-duration 0 skips it);
+    --realtime-priority, and the latency's floor idle (--realtime-duration 0 skips it);
 (g) scripts/bench_hollow.py between the LeanExecutor's runs: the graph's topology with nodes that
     only take and publish, the CPU per period that the loop's DDS and rclpy cost alone.
 

@@ -3,17 +3,21 @@
 
 Five processes take and publish what the lockstep graph's five nodes take and publish each
 period: the same topics, message types, QoS, readers, extra subscriptions, the wheel encoder
-as a side input (executors.SideInput) and the timers, and messages of the same shape (built once by the nodes' own builders, taken and sent as CDR
-bytes as the nodes do: dicycle_common.wire). They compute
-nothing: the plant answers a torque with the next state, the frame IMU a state with its encoder
-sample and Imu, the rider IMU takes the state and publishes nothing (no reader, as in the graph),
-the estimator answers a paired Imu and encoder sample with a tilt, the controller a paired tilt
-and encoder sample with a torque. What each process spends per period is DDS and rclpy
-(wait, take with its message conversion, publish): the least CPU the graph can take per
-period whatever its own Python work costs (issue 15, point 4).
+as a side input (executors.SideInput) and the timers, and messages of the same shape (built
+once by the nodes' own builders, taken and sent as CDR bytes as the nodes do:
+dicycle_common.wire). They compute nothing: the plant answers a torque with the next state,
+the frame IMU a state with its encoder sample and Imu, the rider IMU takes the state and
+publishes nothing (no reader, as in the graph), the estimator answers a paired Imu and encoder
+sample with a tilt, the controller a paired tilt and encoder sample with a torque. What each
+process spends per period is DDS and rclpy (wait, take with its message conversion, publish):
+the least CPU the graph can take per period whatever its own Python work costs (issue 15,
+point 4).
 
 Prints periods/s and CPU ms per period of each process (all its threads, DDS's included).
-Not a test: numbers depend on load. scripts/bench_graph.py runs it as its part (g).
+With --period the plant sends a state once a period instead, as the realtime plant does, and
+prints the latency state publish -> torque: the least latency the graph's messages allow
+(scripts/bench_realtime.py's floor). Not a test: numbers depend on load.
+scripts/bench_graph.py runs it as its part (g).
 """
 from __future__ import annotations
 
@@ -78,7 +82,7 @@ def paired(meter: Meter, answer, side):
     return on_side, set_side_input
 
 
-def role_main(role: str, seconds: float) -> int:
+def role_main(role: str, seconds: float, period: float = 0.0) -> int:
     import rclpy
     from builtin_interfaces.msg import Time
     from diagnostic_msgs.msg import DiagnosticArray
@@ -124,10 +128,22 @@ def role_main(role: str, seconds: float) -> int:
             if clock_pub.get_subscription_count():
                 publish_cdr(clock_pub, light.Clock(clock=state.header.stamp))
 
+        latencies = []                  # paced: state publish -> its torque [s]
+
         def on_torque(msg):
             if msg.header.stamp.sec != run["seq"] or run["done"]:
                 return
             meter.saw(run["seq"])
+            if period > 0.0:
+                if run["t0"] is not None:
+                    latencies.append(time.monotonic() - run["sent"])
+                run["answered"] = True
+                if run["seq"] == WARM_UP:
+                    run["t0"] = time.monotonic()
+                elif run["t0"] is not None and time.monotonic() - run["t0"] >= seconds:
+                    run["done"] = True
+                    print(latency_line(latencies), flush=True)
+                return
             if run["seq"] == WARM_UP:
                 run["t0"] = time.monotonic()
             elif run["t0"] is not None and time.monotonic() - run["t0"] >= seconds:
@@ -138,8 +154,17 @@ def role_main(role: str, seconds: float) -> int:
             run["seq"] += 1
             publish(run["seq"])
 
+        def on_tick():                  # paced: the next state at each tick once the last was answered
+            if run.get("answered") and not run["done"]:
+                run["answered"] = False
+                run["seq"] += 1
+                run["sent"] = time.monotonic()
+                publish(run["seq"])
+
         subscribe_cdr(node, WheelTorque, "wheel_torque", on_torque, inp)
         node.create_subscription(RiderTorque, "rider_torque", lambda msg: None, inp)
+        if period > 0.0:
+            node.create_timer(period, on_tick)
     elif role in ("frame_imu", "rider_imu"):
         prefix = "" if role == "frame_imu" else "rider/"
         imu_pub = node.create_publisher(Imu, prefix + "imu/data_raw", out)
@@ -236,12 +261,50 @@ def main() -> int:
     parser.add_argument("--role", choices=ROLES, help=argparse.SUPPRESS)
     parser.add_argument("--seconds", type=float, default=10.0, help="measuring time after the warm-up [s wall]")
     parser.add_argument("--repeat", type=int, default=3, help="runs (medians printed)")
+    parser.add_argument("--period", type=float, default=0.0,
+                        help="paced: a state every PERIOD s once the last was answered, and the latency state "
+                             "publish -> torque printed, the realtime floor of bench_realtime.py [s]; 0: lockstep")
     args = parser.parse_args()
     if args.role:
-        return role_main(args.role, args.seconds)
+        return role_main(args.role, args.seconds, args.period)
+    if args.period > 0.0:
+        for _ in range(args.repeat):
+            print(paced_loop(args.seconds, args.period)[1], flush=True)
+        return 0
     runs = [hollow_loop(args.seconds) for _ in range(args.repeat)]
     print_runs(runs)
     return 0
+
+
+def latency_line(latencies: list) -> str:
+    ms = sorted(x * 1e3 for x in latencies)
+    if not ms:
+        return "HOLLOW_LATENCY NONE"
+    return (f"HOLLOW_LATENCY periods {len(ms)} median {ms[len(ms) // 2]:.3f} p99 {ms[int(0.99 * (len(ms) - 1))]:.3f} "
+            f"max {ms[-1]:.3f}")
+
+
+def paced_loop(seconds: float, period: float) -> tuple:
+    """({median, p99, max} [ms], its line) of the state -> torque latency of one paced hollow run."""
+    procs = {role: subprocess.Popen([sys.executable, __file__, "--role", role, "--seconds", str(seconds),
+                                     "--period", str(period)], stdout=subprocess.PIPE, text=True) for role in ROLES}
+    out = procs["plant"].communicate(timeout=seconds + WARM_UP * period + 150)[0]
+    for role, proc in procs.items():
+        if role != "plant":
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate(timeout=10)
+    match = re.search(r"HOLLOW_LATENCY periods (\d+) median ([\d.]+) p99 ([\d.]+) max ([\d.]+)", out)
+    if match is None:
+        raise RuntimeError(f"the paced hollow loop gave no latency: {out!r}")
+    figures = dict(zip(("periods", "median_ms", "p99_ms", "max_ms"), map(float, match.groups())))
+    line = (f"paced hollow loop ({1.0 / period:g} Hz, {seconds:g} s): state -> torque latency median "
+            f"{figures['median_ms']:.2f}  p99 {figures['p99_ms']:.2f}  max {figures['max_ms']:.2f} ms "
+            f"({figures['periods']:.0f} periods)")
+    return figures, line
 
 
 def print_runs(runs: list) -> None:

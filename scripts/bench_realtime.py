@@ -14,6 +14,14 @@ process at SCHED_FIFO 50 (where permitted) sleeps 1 ms again and again for --pro
 s, and the gaps between its wake-ups longer than a control period (10 ms) are time in which no
 guest thread could have run; beside it the steal time of /proc/stat (CPU time the host gave to
 others), also for every realtime run. A loop cannot keep more periods than that.
+
+The floor of the latency, idle, in the same run (--floor-duration s each; 0 skips them): a ring
+of 4 processes that pass a byte along pipes once a period (the four hops of the loop's path,
+plant -> frame IMU -> estimator -> controller -> plant, with nothing but the operating system
+between them), and the paced hollow loop (scripts/bench_hollow.py --period: the graph's five
+processes, topics, QoS and messages over DDS and rclpy, without any work), paced once a period
+and once a millisecond: the idle gap between periods is what slows each hop. The graph's own
+work can only add to the hollow loop's latency.
 """
 from __future__ import annotations
 
@@ -51,6 +59,50 @@ long = [g for g in gaps if g > period]
 print(json.dumps({"policy": policy, "wakes": len(gaps), "long_gaps": len(long), "long_s": sum(long),
                   "max_ms": 1e3 * max(gaps), "seconds": seconds}))
 """
+
+
+RING = """
+import os, sys, time
+seconds, period, hops = float(sys.argv[1]), float(sys.argv[2]), 4
+pipes = [os.pipe() for _ in range(hops)]
+for i in range(1, hops):
+    if os.fork() == 0:
+        while True:
+            b = os.read(pipes[i - 1][0], 1)
+            os.write(pipes[i][1], b)
+            if b != b"x":
+                os._exit(0)
+trips, due = [], time.monotonic() + period
+end = due + seconds
+while due < end:
+    time.sleep(max(0.0, due - time.monotonic()))
+    t0 = time.monotonic()
+    os.write(pipes[0][1], b"x")
+    os.read(pipes[hops - 1][0], 1)
+    trips.append(1e3 * (time.monotonic() - t0))
+    due += period
+os.write(pipes[0][1], b"q")
+os.read(pipes[hops - 1][0], 1)
+for _ in range(1, hops):
+    os.wait()
+trips.sort()
+print(f"{trips[len(trips) // 2]} {trips[int(0.99 * (len(trips) - 1))]} {trips[-1]} {len(trips)}")
+"""
+
+
+def latency_floor(seconds: float) -> tuple:
+    """Rows of the pipe ring's and the paced hollow loop's latency (module docstring), and its p99 [ms]."""
+    out = subprocess.run([sys.executable, "-c", RING, str(seconds), str(PERIOD)], capture_output=True, text=True,
+                         timeout=seconds + 60, check=True)
+    median, p99, top, trips = (float(v) for v in out.stdout.split())
+    rows = [f"{'idle, floor':<34} a ring of 4 processes over pipes, one trip a period: median {median:.2f}  "
+            f"p99 {p99:.2f}  max {top:.2f} ms ({trips:.0f} trips)"]
+    sys.path.insert(0, HERE)
+    from bench_hollow import paced_loop
+    figures, line = paced_loop(seconds, PERIOD)
+    rows.append(f"{'idle, floor':<34} {line}")
+    rows.append(f"{'idle, floor':<34} {paced_loop(seconds, 0.001)[1]}")
+    return rows, figures["p99_ms"]
 
 
 def cpu_times() -> tuple:
@@ -112,8 +164,10 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="simulated (= wall) time of each run [s]")
     ap.add_argument("--probe-duration", type=float, default=30.0,
                     help="the baseline's 1 ms sleeper under each load [s]; 0 skips it")
+    ap.add_argument("--floor-duration", type=float, default=30.0,
+                    help="the latency floor's pipe ring and paced hollow loops, idle [s each]; 0 skips them")
     args = ap.parse_args()
-    results, probes = {}, {}
+    results, probes, floor_p99 = {}, {}, None
     started, runs = time.monotonic(), 4
     with tempfile.TemporaryDirectory() as tmp:
         for load in ("idle", "two busy loops"):
@@ -122,6 +176,10 @@ def main() -> int:
                 if args.probe_duration > 0:
                     probes[load] = host_probe(args.probe_duration)
                     print(probe_row(f"{load}, baseline", probes[load]), flush=True)
+                if load == "idle" and args.floor_duration > 0:
+                    rows, floor_p99 = latency_floor(args.floor_duration)
+                    for line in rows:
+                        print(line, flush=True)
                 for priority in (False, True):
                     label = f"{load}, {'SCHED_FIFO 50 + mlock' if priority else 'normal priority'}"
                     done = len(results)
@@ -146,7 +204,8 @@ def main() -> int:
         print(f"goals: idle 0 periods without their own torque: {idle_without} "
               f"({'met' if idle_without == 0 else 'not met'}); two busy loops with priority <= 0.5 %: "
               f"{loaded_share:.2f} % ({'met' if loaded_share <= 0.5 else 'not met'}); idle p99 <= 3 ms: "
-              f"{p99:.2f} ms ({'met' if p99 is not None and p99 <= 3.0 else 'not met'})")
+              f"{p99:.2f} ms ({'met' if p99 is not None and p99 <= 3.0 else 'not met'})"
+              + (f"; the paced hollow loop's p99, idle: {floor_p99:.2f} ms" if floor_p99 is not None else ""))
     if "two busy loops" in probes and loaded:
         lost = 100.0 * probes["two busy loops"]["long_s"] / probes["two busy loops"]["seconds"]
         print(f"baseline, two busy loops: the lone SCHED_FIFO sleeper lost {lost:.2f} % of the time to gaps longer "
