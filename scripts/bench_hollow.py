@@ -232,11 +232,12 @@ def role_main(role: str, seconds: float, period: float = 0.0) -> int:
     return 0
 
 
-def hollow_loop(seconds: float) -> tuple:
-    """(periods/s, {role: CPU ms per period}) of one hollow-loop run of `seconds` s wall."""
-    procs = {role: subprocess.Popen([sys.executable, __file__, "--role", role, "--seconds", str(seconds)],
-                                    stdout=subprocess.PIPE, text=True) for role in ROLES}
-    outputs = {"plant": procs["plant"].communicate(timeout=seconds + 150)[0]}
+def run_roles(seconds: float, period: float = 0.0) -> dict:
+    """{role: its output} of one hollow-loop run: the plant's to its end, then each other role's
+    after SIGINT (killed if it does not end within 10 s)."""
+    procs = {role: subprocess.Popen([sys.executable, __file__, "--role", role, "--seconds", str(seconds),
+                                     "--period", str(period)], stdout=subprocess.PIPE, text=True) for role in ROLES}
+    outputs = {"plant": procs["plant"].communicate(timeout=seconds + WARM_UP * period + 150)[0]}
     for role, proc in procs.items():
         if role == "plant":
             continue
@@ -246,6 +247,12 @@ def hollow_loop(seconds: float) -> tuple:
         except subprocess.TimeoutExpired:
             proc.kill()
             outputs[role] = proc.communicate(timeout=10)[0]
+    return outputs
+
+
+def hollow_loop(seconds: float) -> tuple:
+    """(periods/s, {role: CPU ms per period}) of one hollow-loop run of `seconds` s wall."""
+    outputs = run_roles(seconds)
     rate = re.search(r"HOLLOW_RATE ([\d.]+)", outputs["plant"])
     cpu = {}
     for role, text in outputs.items():
@@ -286,17 +293,7 @@ def latency_line(latencies: list) -> str:
 
 def paced_loop(seconds: float, period: float) -> tuple:
     """({median, p99, max} [ms], its line) of the state -> torque latency of one paced hollow run."""
-    procs = {role: subprocess.Popen([sys.executable, __file__, "--role", role, "--seconds", str(seconds),
-                                     "--period", str(period)], stdout=subprocess.PIPE, text=True) for role in ROLES}
-    out = procs["plant"].communicate(timeout=seconds + WARM_UP * period + 150)[0]
-    for role, proc in procs.items():
-        if role != "plant":
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.communicate(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.communicate(timeout=10)
+    out = run_roles(seconds, period)["plant"]
     match = re.search(r"HOLLOW_LATENCY periods (\d+) median ([\d.]+) p99 ([\d.]+) max ([\d.]+)", out)
     if match is None:
         raise RuntimeError(f"the paced hollow loop gave no latency: {out!r}")

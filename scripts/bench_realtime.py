@@ -26,6 +26,7 @@ work can only add to the hollow loop's latency.
 from __future__ import annotations
 
 import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
+from bench_hollow import paced_loop  # noqa: I001  (scripts/ is this script's first sys.path entry)
 
 import argparse
 import json
@@ -97,8 +98,6 @@ def latency_floor(seconds: float) -> tuple:
     median, p99, top, trips = (float(v) for v in out.stdout.split())
     rows = [f"{'idle, floor':<34} a ring of 4 processes over pipes, one trip a period: median {median:.2f}  "
             f"p99 {p99:.2f}  max {top:.2f} ms ({trips:.0f} trips)"]
-    sys.path.insert(0, HERE)
-    from bench_hollow import paced_loop
     figures, line = paced_loop(seconds, PERIOD)
     rows.append(f"{'idle, floor':<34} {line}")
     rows.append(f"{'idle, floor':<34} {paced_loop(seconds, 0.001)[1]}")
