@@ -77,7 +77,8 @@ def paired(meter: Meter, answer, side):
             if kind != side:
                 side_input.take()
             callback(msg)
-            side_input.wait_for(bool(pending))
+            # as StampPairing.waiting: a step that has its other kind and waits for its side sample
+            side_input.wait_for(any(side not in kinds for kinds in pending.values()))
         return with_side_input
     return on_side, set_side_input
 
