@@ -20,6 +20,12 @@ os.environ["ROS_DOMAIN_ID"] = str(pick())
 SHARED = os.path.join(os.path.dirname(ROOT), "shared")
 
 
+def pytest_sessionfinish(session, exitstatus):
+    """The kill tests' processes leave their Fast DDS segments in /dev/shm: remove them."""
+    from dicycle_common.shm_clean import remove_zombie_segments
+    remove_zombie_segments()
+
+
 def fresh_python_json(code: str, cwd=None):
     """What `code`, run in a new interpreter with this suite's environment, printed last as
     JSON (what a fresh process imports, or a run free of the test process's state)."""
