@@ -751,7 +751,7 @@ def main(argv=None) -> int:
     except ValueError as err:
         parser.error(str(err))
     from dicycle_common.shm_clean import remove_zombie_segments
-    remove_zombie_segments()            # what killed DDS processes left in /dev/shm (config/dds/local.xml)
+    remove_zombie_segments()            # what killed DDS processes left in /dev/shm (dicycle_common/shm_clean.py)
     nodes = [n for n in NODES if n.name not in args.without] + [n for n in OPTIONAL if n.name in args.extra]
     run_dir = args.run_dir or os.path.join(RUNS, time.strftime("%Y%m%d-%H%M%S") + "-" + run_label(args, args.run_label))
     if args.print_run_dir:

@@ -6,7 +6,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
 from network import network_env  # noqa: E402
 
-# The project's local network settings (scripts/network.py: loopback and shared memory only),
+# The project's local network settings (scripts/network.py: UDP on loopback only),
 # whatever the caller's environment says; every node a test starts inherits them.
 _env = network_env("local")
 os.environ.clear()
@@ -18,12 +18,6 @@ from domains import pick  # noqa: E402
 
 os.environ["ROS_DOMAIN_ID"] = str(pick())
 SHARED = os.path.join(os.path.dirname(ROOT), "shared")
-
-
-def pytest_sessionfinish(session, exitstatus):
-    """The kill tests' processes leave their Fast DDS segments in /dev/shm: remove them."""
-    from dicycle_common.shm_clean import remove_zombie_segments
-    remove_zombie_segments()
 
 
 def fresh_python_json(code: str, cwd=None):

@@ -1,14 +1,15 @@
 """Fast DDS's shared-memory segments that a killed process left behind in /dev/shm.
 
-With the shared-memory transport (config/dds/local.xml) every participant maps a segment
-``fastrtps_<16 characters>`` and holds a lock (flock) on its companion file ``..._el`` while
-it lives; at a clean exit it removes both. A process killed with SIGKILL cannot, so its
-0.5 MB segment stays. A segment whose ``_el`` file nobody holds locked belongs to no live
-process: a zombie. Fast DDS's C++ tool ``fastdds shm clean`` removes them the same way; the
-PyPI wheels do not ship it. Files younger than ``min_age`` are left alone, since a participant
-that is starting creates its lock file just before it locks it. Shared-memory ports
-(``fastrtps_port<N>``) are not touched: Fast DDS checks and re-creates a dead port when it
-opens it again.
+Every participant with Fast DDS's shared-memory transport (the built-in transports of the open
+profile, config/dds/open.xml, and any Fast DDS process of this machine that keeps its defaults)
+maps a segment ``fastrtps_<16 characters>`` and holds a lock (flock) on its companion file
+``..._el`` while it lives; at a clean exit it removes both. A process killed with SIGKILL
+cannot, so its 0.5 MB segment stays. A segment whose ``_el`` file nobody holds locked belongs
+to no live process: a zombie. Fast DDS's C++ tool ``fastdds shm clean`` removes them the same
+way; the PyPI wheels do not ship it. Files younger than ``min_age`` are left alone, since a
+participant that is starting creates its lock file just before it locks it. Shared-memory
+ports (``fastrtps_port<N>``) are not touched: Fast DDS checks and re-creates a dead port when
+it opens it again.
 """
 from __future__ import annotations
 
