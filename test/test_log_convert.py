@@ -210,7 +210,11 @@ def test_every_real_device_bag_through_convert_player_and_estimator(tmp_path, na
     # the estimator reads the bag's topic; its own orientation output moves out of the way
     est = subprocess.Popen([executable("dicycle_estimator", "estimator"), "--ros-args", "-r", f"__ns:={ns}",
                             "-r", f"imu/data_raw:={topic.lstrip('/')}", "-r", "imu/data:=imu/orientation",
-                            "-p", "forward_axis:=+x", "-p", f"up_axis:={up}"],
+                            "-p", "forward_axis:=+x", "-p", f"up_axis:={up}",
+                            # its input opens once its tilt writer has matched this collector: a tilt
+                            # published before that match is lost to it (volatile). In a CI run the
+                            # sparkfun bag's first 2.8 s of tilts were, and the test failed (441-489 of 674)
+                            "-p", "wait_readers:=tilt:1"],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
         player = subprocess.run([executable("dicycle_analysis", "player"), "--ros-args", "-r", f"__ns:={ns}",
