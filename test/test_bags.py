@@ -206,7 +206,8 @@ def test_replaying_the_bag_into_a_fresh_estimator_reproduces_the_live_estimates(
             live[stamp] = r.deserialize(raw, conn.msgtype).theta
     node = TiltCollector()
     try:
-        with node_process("dicycle_estimator", "estimator", log_path=tmp_path / "est.log"):
+        # the gate: no tilt goes out before the estimator's writer matched this collector
+        with node_process("dicycle_estimator", "estimator", [("wait_readers", "tilt:1")], log_path=tmp_path / "est.log"):
             assert spin_until(node, lambda: node.count_publishers("tilt") >= 1, timeout=30.0)
             proc = subprocess.Popen([executable("dicycle_analysis", "player"), "--ros-args",
                                      "-p", f"bag_path:={bag}", "-p", "topics:=/imu/data_raw,/wheel_encoder",
