@@ -111,3 +111,17 @@ def test_only_old_unlocked_segments_count_as_zombies(tmp_path):
         [f"fastrtps_{c * 16}{end}" for c in "bc" for end in ("", "_el")]
         + ["fastrtps_port7000", "fastrtps_port7000_el", "fastrtps_dddddddddddddddd"])
     assert shm_clean.zombie_segments(str(tmp_path / "missing")) == []
+
+
+def test_a_lock_file_it_cannot_open_is_left_alone(tmp_path, monkeypatch):
+    lock = tmp_path / "fastrtps_eeeeeeeeeeeeeeee_el"
+    for path in (lock, tmp_path / "fastrtps_eeeeeeeeeeeeeeee"):
+        path.write_bytes(b"")
+        os.utime(path, (time.time() - 60, time.time() - 60))
+
+    def refuse(path, flags, *args):
+        raise PermissionError(13, "Permission denied", path)       # another user's file
+    monkeypatch.setattr(shm_clean.os, "open", refuse)
+    assert shm_clean.is_locked(str(lock))
+    assert shm_clean.remove_zombie_segments(str(tmp_path)) == []
+    assert len(os.listdir(tmp_path)) == 2

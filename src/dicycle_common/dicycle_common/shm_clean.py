@@ -24,11 +24,14 @@ LOCK_FILE = re.compile(r"^fastrtps_[0-9a-z]{16}_el$")
 
 
 def is_locked(path: str) -> bool:
-    """Whether some open file holds a flock on `path` (False if it is gone)."""
+    """Whether some open file holds a flock on `path` (False if it is gone; True if it cannot be
+    opened, e.g. another user's: then it is not ours to judge)."""
     try:
-        fd = os.open(path, os.O_RDONLY)
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)     # a FIFO planted under the name cannot block
     except FileNotFoundError:
         return False
+    except OSError:
+        return True
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -43,7 +46,7 @@ def zombie_segments(directory: str = SHM_DIR, min_age: float = MIN_AGE, now: flo
     now = time.time() if now is None else now
     try:
         names = os.listdir(directory)
-    except FileNotFoundError:
+    except OSError:                 # no such directory (another system), or not readable
         return []
     zombies = []
     for name in sorted(names):
