@@ -106,7 +106,9 @@ def test_lockstep_graph_estimates_every_state_with_its_stamp(tmp_path):
                                                                         ("start_subscribers", 2)],
                                              log_path=tmp_path / "plant.log", namespace=ns_))
             last_ns = periods * PERIOD_NS
-            done = spin_until(node, lambda: last_ns in node.tilts and last_ns in node.oriented, timeout=90.0)
+            # the last state too: DDS keeps no order between the plant's state and the estimator's tilt
+            done = spin_until(node, lambda: last_ns in node.tilts and last_ns in node.oriented
+                              and last_ns in node.states, timeout=90.0)
             assert done, (tmp_path / "est.log").read_text() + (tmp_path / "plant.log").read_text()
     finally:
         node.destroy_node()
