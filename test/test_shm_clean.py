@@ -1,7 +1,7 @@
 """What a killed Fast DDS participant leaves in /dev/shm is found and removed, and a live one's
 segment is kept (dicycle_common.shm_clean). The peers here use a profile of this test's own:
 the local one's UDP on 127.0.0.1 plus Fast DDS's shared-memory transport, which maps the
-segments (the local profile has none; the open profile's built-in transports do)."""
+segments, as the local profile's does; a profile of its own keeps the test independent of that one."""
 import fcntl
 import os
 import signal
