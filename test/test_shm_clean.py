@@ -61,15 +61,12 @@ def lock_files() -> set:
     return {name for name in os.listdir(shm_clean.SHM_DIR) if shm_clean.LOCK_FILE.match(name)}
 
 
-def new_lock_file(before: set, timeout: float = 30.0) -> str:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        new = lock_files() - before
-        if new:
-            assert len(new) == 1, new
-            return new.pop()
-        time.sleep(0.05)
-    raise AssertionError("no Fast DDS segment appeared in /dev/shm")
+def new_lock_file(before: set) -> str:
+    """The one lock file that appeared since `before`: a participant maps its segment when rclpy
+    creates it, before the peer prints "up"."""
+    new = lock_files() - before
+    assert len(new) == 1, new
+    return new.pop()
 
 
 def test_a_killed_participants_segment_is_removed_and_a_live_ones_is_kept(tmp_path):
