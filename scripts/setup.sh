@@ -93,6 +93,11 @@ build_workspace() {
   log "compiling the plant's equations ahead of time (numba.pycc, about 10 s)"
   PYTHONPATH="$plant_path" "$VENV/bin/python" -m dicycle_plant.compiled \
     || log "WARNING: no ahead-of-time equations; each plant loads numba's JIT (about 0.6 s more start-up)"
+  # Byte-code for every installed module, written here because Python writes none where
+  # PYTHONDONTWRITEBYTECODE is set (as on CI): each node would compile its modules again at
+  # every start (the plant 30 of them, about 0.06 s of CPU).
+  log "compiling the installed Python modules to byte-code"
+  "$VENV/bin/python" -m compileall -q -j 0 "$ROOT/install" > /dev/null
   echo "$want" > "$stamp"
 }
 

@@ -11,7 +11,6 @@ process keeps running at normal priority and the message says what was refused a
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 from dataclasses import dataclass
 
@@ -33,6 +32,8 @@ class PriorityResult:
 
 def _libc_mlockall(flags: int) -> int:
     """0, or the errno of mlockall(flags)."""
+    import ctypes.util  # here, not at module level: its import costs every node 9 ms at start
+
     libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
     return 0 if libc.mlockall(flags) == 0 else ctypes.get_errno()
 
