@@ -28,6 +28,7 @@ import workspace_env  # noqa: F401,I001  (runs this script in the workspace's en
 import bench_hollow
 
 import argparse
+import faulthandler
 import json
 import math
 import os
@@ -51,6 +52,7 @@ def echo(index: int, seconds: float) -> int:
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+    faulthandler.register(signal.SIGUSR1)   # the ring's driver asks a stuck echo for its stacks
     rclpy.init()
     node = Node(f"ring_{index}")
     qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -109,6 +111,8 @@ def ring_rate(seconds: float, executor: str):
         try:
             p.wait(timeout=10)
         except subprocess.TimeoutExpired:     # the measurement is in; a stuck echo must not end the bench
+            p.send_signal(signal.SIGUSR1)     # its stacks on the bench's stderr, then the kill
+            time.sleep(0.5)
             p.kill()
             p.wait(timeout=10)
             print(f"  (ring echo {p.args[3]} did not end within 10 s of SIGINT: killed)", flush=True)
