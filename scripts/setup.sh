@@ -97,7 +97,7 @@ build_workspace() {
   # PYTHONDONTWRITEBYTECODE is set (as on CI): each node would compile its modules again at
   # every start (the plant 30 of them, about 0.06 s of CPU).
   log "compiling the installed Python modules to byte-code"
-  "$VENV/bin/python" -m compileall -q -j 0 "$ROOT/install" > /dev/null
+  "$VENV/bin/python" -m compileall -q -j 0 "$ROOT/install"    # -q: prints only a file it cannot compile
   echo "$want" > "$stamp"
 }
 
