@@ -51,9 +51,15 @@ def echo(index: int, seconds: float) -> int:
     from dicycle_common.executors import make_executor
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
 
     faulthandler.register(signal.SIGUSR1)   # the ring's driver asks a stuck echo for its stacks
-    rclpy.init()
+    # SIGINT sets a flag that the spin checks every 50 ms, as in the nodes (node_main.py): with
+    # rclpy's own handler and an endless spin, 1-3 echoes of a full bench stayed in their wait
+    # after SIGINT (stacks printed at 10:58 UTC on 2026-12-22: the wait of LeanExecutor's spin_once)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    stopped = []
+    signal.signal(signal.SIGINT, lambda *_: stopped.append(True))
     node = Node(f"ring_{index}")
     qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(PlantState, f"ring/hop_{(index + 1) % RING}", qos)
@@ -92,8 +98,9 @@ def echo(index: int, seconds: float) -> int:
               flush=True)
     else:
         try:
-            executor.spin()
-        except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+            while not stopped:
+                executor.spin_once(timeout_sec=0.05)
+        except rclpy.executors.ExternalShutdownException:
             pass
     node.destroy_node()
     rclpy.try_shutdown()
@@ -185,24 +192,30 @@ def lockstep(duration: float, run_dir: str, executor: str):
     return loop, float(rtf.group(1)), per_period
 
 
-def start_up(run_dir_base: str, runs: int) -> list:
-    """The launcher's timeline (summary.json timeline_s) of `runs` default graphs of 0.1 s."""
-    out = []
+def start_up(run_dir_base: str, runs: int) -> dict:
+    """The launcher's timeline (summary.json timeline_s) of `runs` default graphs of 0.1 s for
+    each launch (fork: the default; spawn: a new interpreter per node), alternated."""
+    out = {"fork": [], "spawn": []}
     for k in range(runs):
-        run_dir = f"{run_dir_base}-{k}"
-        t0 = time.monotonic()
-        subprocess.run([sys.executable, os.path.join(HERE, "graph.py"), "--duration", "0.1", "--run-dir", run_dir],
-                       capture_output=True, text=True, timeout=120, check=True)
-        wall = time.monotonic() - t0
-        with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
-            out.append(dict(json.load(fh)["timeline_s"], launcher_wall=wall))
-    return out
+        for launch in out:
+            run_dir = f"{run_dir_base}-{k}" if launch == "fork" else f"{run_dir_base}-spawn-{k}"
+            t0 = time.monotonic()
+            subprocess.run([sys.executable, os.path.join(HERE, "graph.py"), "--duration", "0.1", "--run-dir", run_dir,
+                            "--launch", launch], capture_output=True, text=True, timeout=120, check=True)
+            wall = time.monotonic() - t0
+            with open(os.path.join(run_dir, "summary.json"), encoding="utf-8") as fh:
+                summary = json.load(fh)
+            if summary["launch"] != launch:
+                raise RuntimeError(f"--launch {launch} ran as {summary['launch']!r}")
+            out[launch].append(dict(summary["timeline_s"], launcher_wall=wall))
+    return out if runs else {}
 
 
 def start_cpu(params_file: str, runs: int, window: float = 1.5) -> dict:
     """CPU [s] (all threads) each default node process has used `window` s after it was started
-    alone, as graph.py starts it (its command and environment); medians of `runs`. Alone, a node
-    is built and then waits for its peers, which costs next to nothing."""
+    alone as a new interpreter, as graph.py --launch spawn starts it (its command and environment);
+    medians of `runs`. Alone, a node is built and then waits for its peers, which costs next to
+    nothing. (The default launch forks the nodes after importing their pure modules once.)"""
     import graph
     out = {}
     for spec in graph.NODES:
@@ -220,22 +233,28 @@ def start_cpu(params_file: str, runs: int, window: float = 1.5) -> dict:
 
 def print_start_cpu(cpu: dict, runs: int) -> None:
     total = sum(cpu.values())
-    print(f"  CPU to start each node process alone [s], medians of {runs}: "
+    print(f"  CPU to start each node process alone as a new interpreter (--launch spawn) [s], medians of {runs}: "
           + "  ".join(f"{n} {c:.3f}" for n, c in cpu.items())
           + f"  total {total:.3f} (>= {total / 2:.3f} s of wall on 2 cores)")
 
 
-def print_start_up(timelines: list) -> None:
-    keys = [k for k in timelines[0] if "->" in k]
-    med = {k: statistics.median(t[k] for t in timelines) for k in timelines[0]}
-    print(f"start-up and shutdown of the default multi-process graph, --duration 0.1, medians of {len(timelines)} "
+def print_start_up(timelines: dict) -> None:
+    forked, spawned = timelines["fork"], timelines["spawn"]
+    keys = [k for k in forked[0] if "->" in k]
+    med = {k: statistics.median(t[k] for t in forked) for k in forked[0]}
+    spawn = {k: statistics.median(t[k] for t in spawned) for k in ("start_up", "launcher_wall")}
+    print(f"start-up and shutdown of the default multi-process graph, --duration 0.1, medians of {len(forked)} "
           "runs [s] (CLOCK_MONOTONIC events of the launcher and the plant):")
     for k in keys:
         print(f"  {k:<36} {med[k]:7.3f}")
     print(f"  launch -> t = 0 published {med['start_up']:.3f} (goal <= 1.5; runs "
-          f"{min(t['start_up'] for t in timelines):.3f}-{max(t['start_up'] for t in timelines):.3f}); "
+          f"{min(t['start_up'] for t in forked):.3f}-{max(t['start_up'] for t in forked):.3f}); "
           f"last period -> every node gone {med['shutdown']:.3f} (goal <= 0.5); "
           f"graph.py launch to exit {med['launcher_wall']:.3f}")
+    print(f"  the same with a new interpreter per node (--launch spawn, alternated): launch -> t = 0 "
+          f"{spawn['start_up']:.3f} (runs {min(t['start_up'] for t in spawned):.3f}-"
+          f"{max(t['start_up'] for t in spawned):.3f}), graph.py launch to exit {spawn['launcher_wall']:.3f}; "
+          f"fork / spawn {med['start_up'] / spawn['start_up']:.2f}")
 
 
 def protocol_walls(out_base: str, subjects: str) -> dict:

@@ -331,6 +331,7 @@ class Stop:
     signal: int | None = None
     children: list = field(default_factory=list)
     timeline: dict = field(default_factory=dict)     # launcher events [monotonic s]
+    launch: str = ""           # how the node processes were started: fork, spawn, spawn (why)
 
 
 @dataclass
@@ -451,7 +452,7 @@ NODE_ENV = {"OPENBLAS_NUM_THREADS": "1"}
 
 
 def node_command(spec: NodeSpec, params_file: str) -> list:
-    return [sys.executable, "-P", "-c", NODE_RUNNER, spec.node_class.split(":")[0]] + ros_args(spec, params_file)
+    return [sys.executable, "-P", "-c", NODE_RUNNER, node_module(spec)] + ros_args(spec, params_file)
 
 
 def node_environment(env: dict) -> dict:
@@ -459,9 +460,28 @@ def node_environment(env: dict) -> dict:
     return {**NODE_ENV, **env}
 
 
-def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict, priority: int | None = None) -> Outcome:
-    stop.timeline["launched"] = time.monotonic()
+def node_module(spec: NodeSpec) -> str:
+    return spec.node_class.split(":")[0]
+
+
+def start_nodes(nodes, params_file, run_dir, stop: Stop, env: dict, priority: int | None, launch: str) -> str:
+    """Start each node as its own process: forked from this launcher after it has imported the
+    nodes' pure modules once (launch "fork", dicycle_common/forked.py), or as a new interpreter
+    ("spawn"; also when this process cannot fork safely). Returns how they were started."""
+    from dicycle_common import forked
     from dicycle_common.realtime import ENV as PRIORITY_ENV
+    how = "spawn"
+    if launch == "fork":
+        safe, why = forked.fork_safe()
+        if safe:
+            forked.preload([node_module(spec) for spec in nodes], env=node_environment(env))
+            safe, why = forked.fork_safe()          # a preloaded module that started a thread
+        if safe:
+            how = "fork"
+            stop.timeline["preloaded"] = time.monotonic()
+        else:
+            how = f"spawn ({why})"
+            print(f"[graph] nodes start as new interpreters, not forked: {why}", flush=True)
     for spec in nodes:
         node_env = node_environment(env)
         if priority and spec.name in LOOP_NODES:
@@ -469,9 +489,19 @@ def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict, priority: 
         log = open(os.path.join(run_dir, f"{spec.name}.log"), "w", encoding="utf-8")
         # the recorder closes its bag on SIGTERM; the others may simply die with the launcher
         sig = signal.SIGTERM if spec.name == "recorder" else signal.SIGKILL
-        proc = subprocess.Popen(node_command(spec, params_file), stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True, env=node_env, preexec_fn=die_with_launcher(sig))
+        if how == "fork":
+            proc = forked.start(node_module(spec), ros_args(spec, params_file), node_env, log.fileno(), sig)
+        else:
+            proc = subprocess.Popen(node_command(spec, params_file), stdout=log, stderr=subprocess.STDOUT,
+                                    start_new_session=True, env=node_env, preexec_fn=die_with_launcher(sig))
         stop.children.append(Child(spec, proc, log))
+    return how
+
+
+def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict, priority: int | None = None,
+                  launch: str = "fork") -> Outcome:
+    stop.timeline["launched"] = time.monotonic()
+    stop.launch = start_nodes(nodes, params_file, run_dir, stop, env, priority, launch)
     with open(os.path.join(run_dir, "pids.json"), "w", encoding="utf-8") as fh:
         json.dump({c.spec.name: c.proc.pid for c in stop.children}, fh)
     plant = next((c for c in stop.children if c.spec.name == "plant"), None)
@@ -604,11 +634,13 @@ def run_batch(doc: dict) -> Outcome:
 
 def start_up_timeline(launcher: dict, plant: dict) -> dict:
     """Where a multi-process run's wall time went [s], each span between consecutive events:
-    launch -> the plant's modules imported -> plant node built -> t = 0 published (every reader
+    launch -> (forked launch: the nodes' pure modules imported in the launcher) -> the plant's
+    modules imported -> plant node built -> t = 0 published (every reader
     matched) -> the verdict -> the result written -> the plant's process gone -> every node gone."""
     if "launched" not in launcher:
         return {}
-    events = [("launched", launcher.get("launched")), ("plant_imported", plant.get("imported")),
+    events = [("launched", launcher.get("launched")), ("preloaded", launcher.get("preloaded")),
+              ("plant_imported", plant.get("imported")),
               ("plant_built", plant.get("built")), ("t0_published", plant.get("t0_published")),
               ("verdict", plant.get("verdict")), ("result_written", plant.get("result")),
               ("plant_exited", launcher.get("plant_exited")), ("all_exited", launcher.get("all_exited"))]
@@ -656,7 +688,7 @@ def run_label(args, default: str = "graph") -> str:
 def run_summary(run_dir: str, outcome: Outcome, nodes, wall: float, stop: Stop, args, argv) -> dict:
     summary = {"verdict": outcome.kind, "verdict_line": outcome.line, "exit_code": outcome.exit_code,
                "nodes": [n.name for n in nodes], "engine": args.engine, "single_process": args.single_process,
-               "network": args.network,
+               "network": args.network, "launch": stop.launch or None,
                "wall_time_s": wall, "signal": stop.signal,
                "children": {c.spec.name: c.code for c in stop.children},
                "stop_problems": stop_problems(stop.children),
@@ -685,6 +717,10 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=float, help="simulated time [s]")
     parser.add_argument("--seed", type=int, help="sensor noise seed (frame 2N, rider 2N+1)")
     parser.add_argument("--single-process", action="store_true")
+    parser.add_argument("--launch", choices=("fork", "spawn"), default="fork",
+                        help="how each node's own process starts: fork (default) from this launcher once it has "
+                             "imported the nodes' pure modules (numpy, messages, the cores), or spawn a new "
+                             "interpreter per node; the same runs either way (docs/performance.md)")
     parser.add_argument("--engine", choices=("graph", "batch"), default="graph",
                         help="graph (default, the reference): the nodes over DDS; batch: the same cores in this "
                              "process, bit for bit the lockstep graph's run (dicycle_batch.engine)")
@@ -842,7 +878,7 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
                 os.close(saved[1])
         logs = [log_path]
     else:
-        outcome = run_processes(nodes, params_file, run_dir, stop, env, args.realtime_priority)
+        outcome = run_processes(nodes, params_file, run_dir, stop, env, args.realtime_priority, args.launch)
         logs = [c.log.name for c in stop.children]
     wall = time.monotonic() - start
     summary = run_summary(run_dir, outcome, nodes, wall, stop, args, argv)

@@ -13,7 +13,7 @@ from conftest import ROOT, fresh_python_json
 SRC = Path(ROOT, "src")
 PURE = {
     "dicycle_common": ("errors", "defaults", "pairing", "summary", "controller_states", "realtime", "slow_poll", "cdr",
-                       "stop_watch", "numerics", "log_throttle", "shm_clean"),
+                       "stop_watch", "numerics", "log_throttle", "shm_clean", "forked"),
     "dicycle_plant": ("params", "layout", "equations", "compiled", "terrain", "model", "linear", "simulation",
                       "rider", "loop", "verdict", "config", "messages"),
     "dicycle_estimator": ("sensors", "imu", "mount", "kalman", "filterpy_kalman", "complementary", "tracker", "backlog",

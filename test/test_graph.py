@@ -297,13 +297,17 @@ def test_a_nan_estimate_never_reaches_the_motor(tmp_path):
     assert abs(nan_answer.torque) < abs(last_good.torque)       # ramping down, not jumping
 
 
-def test_the_start_up_breakdown_adds_up_and_every_node_is_gone_soon_after_the_verdict(tmp_path):
+@pytest.mark.parametrize("launch, first", [("fork", ["launched->preloaded", "preloaded->plant_imported"]),
+                                           ("spawn", ["launched->plant_imported"])])
+def test_the_start_up_breakdown_adds_up_and_every_node_is_gone_soon_after_the_verdict(tmp_path, launch, first):
     """summary.json's timeline: consecutive spans from launch to t = 0 sum to the start-up, and
-    from the verdict to the last node's exit to the shutdown; every span is a real interval."""
-    code, out = finish(graph(tmp_path, "--duration", "0.1"), 120)
+    from the verdict to the last node's exit to the shutdown; every span is a real interval.
+    A forked launch (the default) has the launcher's preload of the nodes' pure modules first."""
+    code, out = finish(graph(tmp_path, "--duration", "0.1", "--launch", launch), 120)
     assert code == 0, out
+    assert json.loads((tmp_path / "summary.json").read_text())["launch"] == launch
     t = json.loads((tmp_path / "summary.json").read_text())["timeline_s"]
-    up = ["launched->plant_imported", "plant_imported->plant_built", "plant_built->t0_published"]
+    up = first + ["plant_imported->plant_built", "plant_built->t0_published"]
     down = ["verdict->result_written", "result_written->plant_exited", "plant_exited->all_exited"]
     assert all(t[k] >= 0.0 for k in up + down + ["t0_published->verdict"])
     assert sum(t[k] for k in up) == pytest.approx(t["start_up"], abs=2e-3)
@@ -312,3 +316,18 @@ def test_the_start_up_breakdown_adds_up_and_every_node_is_gone_soon_after_the_ve
     logs = {n: (tmp_path / f"{n}.log").read_text() for n, c in summary["children"].items() if c != 0}
     # every node ended normally (fast exit included); if not, the failure shows what its stop watch saw
     assert set(summary["children"].values()) == {0}, (summary["stop_problems"], logs)
+
+
+def test_forked_and_spawned_node_processes_give_the_same_run(tmp_path):
+    """The default launch forks each node from the launcher after its preload; a new interpreter
+    per node (--launch spawn) gives the same run, byte for byte, bump and rider included."""
+    runs = {}
+    for launch in ("fork", "spawn"):
+        run_dir = tmp_path / launch
+        code, out = finish(graph(run_dir, "--duration", "4", "--state-csv", "--launch", launch,
+                                 "-p", "plant.terrain:=bump", "-p", "plant.rider:=C"), 180)
+        assert code == 0, out
+        assert json.loads((run_dir / "summary.json").read_text())["launch"] == launch
+        runs[launch] = (run_dir / "state.csv").read_bytes()
+    assert len(runs["fork"].splitlines()) > 400
+    assert runs["fork"] == runs["spawn"]
