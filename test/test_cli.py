@@ -157,20 +157,40 @@ def test_service_list_and_call(graph):
     assert "response:\nstd_srvs.srv.SetBool_Response(success=" in out
 
 
+def printed(proc, out: list) -> str:
+    """What `proc` has printed so far on its stdout pipe, read without blocking."""
+    os.set_blocking(proc.stdout.fileno(), False)
+    try:
+        data = os.read(proc.stdout.fileno(), 65536)
+    except BlockingIOError:
+        data = b""
+    if data:
+        out.append(data.decode(errors="replace"))
+    return "".join(out)
+
+
+def recording(graph, rec, readers: int, out: list) -> bool:
+    """The recorder is built (its "recording ..." line) and the graph sees its /state reader."""
+    return spin_until(graph, lambda: "recording" in printed(rec, out) and graph.count_subscribers("/state") > readers,
+                      timeout=30.0)
+
+
 def test_bag_record_info_and_play(graph, tmp_path):
     bag = tmp_path / "rec"
     readers = graph.count_subscribers("/state")
     rec = subprocess.Popen([DICYCLE, "bag", "record", "/state", "/tilt", "-o", str(bag)], stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    # the recorder is a reader of /state, then 2 s of states go by
-    assert spin_until(graph, lambda: graph.count_subscribers("/state") > readers, timeout=30.0)
+    # the recorder is built and a reader of /state, then 2 s of states go by
+    out = []
+    assert recording(graph, rec, readers, out), printed(rec, out)
     seen = len(graph.states)
     assert spin_until(graph, lambda: len(graph.states) >= seen + 200, timeout=30.0)
     os.killpg(rec.pid, signal.SIGINT)
-    assert rec.wait(timeout=30) in (0, 130), rec.communicate()[0]
+    assert rec.wait(timeout=30) in (0, 130), printed(rec, out) + rec.communicate()[0]
+    log = printed(rec, out) + rec.communicate()[0]
     info = cli("bag", "info", str(bag)).stdout
     counts = dict(re.findall(r"Topic: (/\w+) \| Type: \S+ \| Count: (\d+)", info))
-    assert int(counts["/state"]) >= 150 and int(counts["/tilt"]) >= 150, info
+    assert int(counts["/state"]) >= 150 and int(counts["/tilt"]) >= 150, (info, log)
     assert re.search(r"Storage id:\s+mcap", info) and re.search(r"Messages:\s+\d+", info)
     # play: a bag of its own topic, so the replay does not mix with the live graph
     play_bag = tmp_path / "play"
@@ -198,15 +218,17 @@ def test_bag_record_with_wall_clock_stamps(graph, tmp_path):
     before = time.time_ns()
     rec = subprocess.Popen([DICYCLE, "bag", "record", "/state", "-o", str(bag), "--wall-clock-stamps"],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    assert spin_until(graph, lambda: graph.count_subscribers("/state") > readers, timeout=30.0)
+    out = []
+    assert recording(graph, rec, readers, out), printed(rec, out)
     seen = len(graph.states)
     assert spin_until(graph, lambda: len(graph.states) >= seen + 50, timeout=30.0)
     os.killpg(rec.pid, signal.SIGINT)
-    assert rec.wait(timeout=30) in (0, 130), rec.communicate()[0]
+    assert rec.wait(timeout=30) in (0, 130), printed(rec, out) + rec.communicate()[0]
+    log = printed(rec, out) + rec.communicate()[0]
     offset = bag_metadata(bag)["custom_data"][LOG_TIME_OFFSET_KEY]
     assert before <= offset <= time.time_ns()
     msgs = list(read_messages(bag))
-    assert len(msgs) >= 40 and all(m.stamp_ns == header_stamp_ns(m.raw) for m in msgs)
+    assert len(msgs) >= 40 and all(m.stamp_ns == header_stamp_ns(m.raw) for m in msgs), log
     info = cli("bag", "info", str(bag)).stdout
     assert time.strftime("%Y", time.gmtime()) in info.split("Start:")[1].splitlines()[0]
 
