@@ -175,6 +175,10 @@ def recording(graph, rec, readers: int, out: list) -> bool:
                       timeout=30.0)
 
 
+def bag_bytes(bag: Path) -> int:
+    return sum(f.stat().st_size for f in bag.glob("*.mcap")) if bag.exists() else 0
+
+
 def test_bag_record_info_and_play(graph, tmp_path):
     bag = tmp_path / "rec"
     readers = graph.count_subscribers("/state")
@@ -220,6 +224,12 @@ def test_bag_record_with_wall_clock_stamps(graph, tmp_path):
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     out = []
     assert recording(graph, rec, readers, out), printed(rec, out)
+    # its first flush of messages (every 1 s) grows the bag: in two clean-clone CI runs a recorder
+    # started after an earlier one got nothing for 0.8 s (README, dicycle bag); this
+    # test is about the stamps, test_bag_record_info_and_play about what a recorder takes
+    empty = bag_bytes(bag)
+    assert spin_until(graph, lambda: bag_bytes(bag) > empty or rec.poll() is not None, timeout=30.0)
+    assert rec.poll() is None, printed(rec, out)
     seen = len(graph.states)
     assert spin_until(graph, lambda: len(graph.states) >= seen + 50, timeout=30.0)
     os.killpg(rec.pid, signal.SIGINT)
