@@ -30,7 +30,6 @@ from __future__ import annotations
 import workspace_env  # noqa: F401,I001  (runs this script in the workspace's environment)
 
 import argparse
-import ctypes
 import difflib
 import functools
 import json
@@ -347,17 +346,13 @@ class Outcome:
         return EXIT_CODES[self.kind]
 
 
-_PR_SET_PDEATHSIG = 1
-
-
 def die_with_launcher(sig: int):
     """preexec_fn: the child gets `sig` when the launcher dies, however it dies (even SIGKILL)."""
+    from dicycle_common.forked import die_with_launcher as set_death_signal
     launcher = os.getpid()
-    libc = ctypes.CDLL(None, use_errno=True)
 
     def setup():
-        libc.prctl(_PR_SET_PDEATHSIG, sig, 0, 0, 0)
-        if os.getppid() != launcher:       # the launcher died before prctl took effect
+        if not set_death_signal(sig, launcher):    # the launcher died before prctl took effect
             os._exit(1)
     return setup
 

@@ -196,11 +196,16 @@ def _script_dir():
     return os.path.dirname(os.path.realpath(sys.argv[0]))
 
 
+def die_with_launcher(death_signal: int, launcher: int) -> bool:
+    """In a child of process `launcher`: get `death_signal` when it dies, however it dies (even
+    SIGKILL; Linux prctl). False when it died before this took effect."""
+    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, death_signal, 0, 0, 0)
+    return os.getppid() == launcher
+
+
 def _child(module, argv, env, log_fd, death_signal, launcher, script_dir) -> int:
     os.setsid()
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.prctl(_PR_SET_PDEATHSIG, death_signal, 0, 0, 0)
-    if os.getppid() != launcher:                   # the launcher died before prctl took effect
+    if not die_with_launcher(death_signal, launcher):
         return 1
     for sig in signal.valid_signals():             # the launcher's handlers are not the node's
         if sig in (signal.SIGKILL, signal.SIGSTOP):
