@@ -51,7 +51,7 @@ def test_a_module_that_needs_rclpy_is_not_cached_with_a_fallback(tmp_path):
 
 def test_a_launcher_with_threads_or_rclpy_is_not_fork_safe():
     out = fresh_python_json(textwrap.dedent("""
-        import json, threading
+        import json, os, threading, time
         from dicycle_common import forked
         stop = threading.Event()
         t = threading.Thread(target=stop.wait)
@@ -59,6 +59,9 @@ def test_a_launcher_with_threads_or_rclpy_is_not_fork_safe():
         with_thread = forked.fork_safe()
         stop.set()
         t.join()
+        deadline = time.monotonic() + 10     # a joined thread leaves /proc/self/task a moment later
+        while forked.thread_count() > 1 and time.monotonic() < deadline:
+            os.sched_yield()
         alone = forked.fork_safe()
         import rclpy
         print(json.dumps([with_thread, alone, forked.fork_safe()]))
@@ -80,7 +83,7 @@ def main():
         raise KeyboardInterrupt
     if mode == "wait":
         print("ready", flush=True)
-        time.sleep(60)
+        signal.pause()                     # runs until killed
     open_fds = sorted(int(fd) for fd in os.listdir("/proc/self/fd"))
     print(json.dumps({"argv": sys.argv, "env": dict(os.environ), "sid_is_pid": os.getsid(0) == os.getpid(),
                       "sigint": signal.getsignal(signal.SIGINT) is signal.default_int_handler,
@@ -152,9 +155,11 @@ ORPHANING_LAUNCHER = """
 import os, signal, sys
 sys.path.insert(0, {tmp!r})
 from dicycle_common import forked
-log = open(os.path.join({tmp!r}, "orphan.log"), "w")
-proc = forked.start("fake_node", [], {{"MODE": "wait"}}, log.fileno(), signal.SIGKILL)
-print(proc.pid, flush=True)
+ready_r, ready_w = os.pipe()               # the child's log: its "ready" line comes through it
+proc = forked.start("fake_node", [], {{"MODE": "wait"}}, ready_w, signal.SIGKILL)
+os.close(ready_w)
+line = os.read(ready_r, 100).decode().strip()
+print(proc.pid, line, flush=True)
 signal.pause()
 """
 
@@ -164,22 +169,18 @@ def test_a_forked_node_dies_with_its_launcher(tmp_path):
     (tmp_path / "fake_node.py").write_text(NODE)
     (tmp_path / "launcher.py").write_text(ORPHANING_LAUNCHER.format(tmp=str(tmp_path)))
     out = fresh_python_json(textwrap.dedent(f"""
-        import json, os, select, subprocess, sys, time
+        import json, os, select, subprocess, sys
         launcher = subprocess.Popen([sys.executable, {str(tmp_path / "launcher.py")!r}], stdout=subprocess.PIPE, text=True)
-        child = int(launcher.stdout.readline())
-        log = os.path.join({str(tmp_path)!r}, "orphan.log")
-        deadline = time.monotonic() + 30
-        while "ready" not in open(log).read() and time.monotonic() < deadline:
-            time.sleep(0.01)                   # poll period of a bounded wait for the child's line
-        ready = "ready" in open(log).read()
+        started = bool(select.select([launcher.stdout], [], [], 30)[0])   # the launcher's line: the child is up
+        pid, ready = launcher.stdout.readline().split() if started else (0, "")
         launcher.kill()
         launcher.wait(timeout=30)
         try:
-            pidfd = os.pidfd_open(child)       # gone, or going: wait on it, bounded
+            pidfd = os.pidfd_open(int(pid))    # gone, or going: wait on it, bounded
         except ProcessLookupError:
             gone = True
         else:
             gone = bool(select.select([pidfd], [], [], 30)[0])
-        print(json.dumps({{"ready": ready, "gone": gone}}))
+        print(json.dumps({{"ready": ready == "ready", "gone": gone}}))
     """))
     assert out == {"ready": True, "gone": True}
