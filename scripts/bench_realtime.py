@@ -205,6 +205,11 @@ def main() -> int:
               f"{loaded_share:.2f} % ({'met' if loaded_share <= 0.5 else 'not met'}); idle p99 <= 3 ms: "
               f"{p99:.2f} ms ({'met' if p99 is not None and p99 <= 3.0 else 'not met'})"
               + (f"; the paced hollow loop's p99, idle: {floor_p99:.2f} ms" if floor_p99 is not None else ""))
+        held = results["idle, SCHED_FIFO 50 + mlock"]["deadlines"]
+        if held:   # beside the goals, not instead of them: the goals are judged at normal priority
+            print(f"the same idle goals with the priority option: {held['periods'] - held['on_time']} periods "
+                  f"without their own torque, p99 "
+                  + (f"{held['latency']['p99_ms']:.2f} ms" if held["latency"]["p99_ms"] is not None else "none on time"))
     if "two busy loops" in probes and loaded:
         lost = 100.0 * probes["two busy loops"]["long_s"] / probes["two busy loops"]["seconds"]
         print(f"baseline, two busy loops: the lone SCHED_FIFO sleeper lost {lost:.2f} % of the time to gaps longer "
