@@ -346,6 +346,12 @@ class Outcome:
         return EXIT_CODES[self.kind]
 
 
+def stopped_outcome(signum: int, plant: dict | None) -> Outcome:
+    """A run that a signal ended; with the plant's account (plant.json), how far it got."""
+    where = f" at t = {plant['t_end_s']:.3f} s" if plant and plant.get("verdict") == "stopped" else ""
+    return Outcome("stopped by signal", f"stopped by signal {signum}{where}", plant)
+
+
 def die_with_launcher(sig: int):
     """preexec_fn: the child gets `sig` when the launcher dies, however it dies (even SIGKILL)."""
     from dicycle_common.forked import die_with_launcher as set_death_signal
@@ -512,7 +518,7 @@ def run_processes(nodes, params_file, run_dir, stop: Stop, env: dict, priority: 
     stop.timeline["all_exited"] = time.monotonic()
     result = read_result(os.path.join(run_dir, "plant.json"))
     if stop.signal is not None:
-        return Outcome("stopped by signal", f"stopped by signal {stop.signal}", result)
+        return stopped_outcome(stop.signal, result)
     if dead is None and plant is not None and plant.code == 2:
         dead = plant
     if dead is not None:
@@ -586,7 +592,10 @@ def run_single_process(nodes, params_file, run_dir, stop: Stop, priority: int | 
             executor.spin_once(timeout_sec=0.1)
         drain(executor, instances, stop)            # the last period's messages reach the recorder
         if stop.signal is not None:
-            return Outcome("stopped by signal", f"stopped by signal {stop.signal}")
+            if not plant.done:
+                plant.record.stopped(plant.loop.stamp_ns / 1e9, plant.cfg.duration)
+            plant.write_result()
+            return stopped_outcome(stop.signal, plant.result())
         if not plant.failed:
             plant.get_logger().info(plant.finish_summary())
         result = plant.result()

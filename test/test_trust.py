@@ -154,6 +154,31 @@ def test_a_sigkilled_launcher_leaves_no_node_process(tmp_path):
     assert len([m for m in read_messages(tmp_path / "bag", ["/state"])]) >= 100
 
 
+@pytest.mark.parametrize("how", [[], ["--single-process"]], ids=["processes", "single-process"])
+def test_a_ctrl_c_ends_a_realtime_run_saying_how_far_it_got_and_its_deadlines(tmp_path, how):
+    """Ctrl-C: the verdict is "stopped by signal" (130), and the plant's account up to the
+    signal (its t, its deadline figures) is on the terminal, in summary.json and in the bag."""
+    bag = tmp_path / "bag"
+    proc = graph(tmp_path, "--mode", "realtime", "--duration", "120", "--record", str(bag), *how, domain_offset=47)
+    try:
+        wait_for_rows(proc, tmp_path, 150, 120)
+        proc.send_signal(signal.SIGINT)
+    finally:
+        code, out = finish(proc, 60)
+    assert code == 130, out
+    s = summary(tmp_path)
+    plant = s["plant"]
+    assert s["verdict"] == "stopped by signal" and plant["verdict"] == "stopped", out
+    assert 1.5 <= plant["t_end_s"] < 120.0
+    assert f"verdict: stopped by signal 2 at t = {plant['t_end_s']:.3f} s (exit code 130)" in out
+    d = plant["deadlines"]
+    assert d["periods"] == plant["periods"] == round(plant["t_end_s"] * 100) and d["on_time"] >= 1
+    assert f"deadlines: {d['on_time']} of {d['periods']} periods on their own torque" in out
+    recorded = custom_data(bag)["dicycle_result"]
+    assert recorded["verdict"] == "stopped by signal" and recorded["plant"]["t_end_s"] == plant["t_end_s"]
+    assert len([m for m in read_messages(bag, ["/state"])]) >= 150
+
+
 class BusyLoops:
     """Two busy processes (one per core) for the length of a with-block."""
 

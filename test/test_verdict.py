@@ -98,6 +98,7 @@ def test_deadlines_count_on_time_late_and_missed_periods():
 @pytest.mark.parametrize("kind, code, head", [
     ("balanced", 0, "balanced (t = 2.000 s)"), ("fell", 3, "fell at t = 2.000 s"),
     ("safe-stopped", 4, "safe-stopped"), ("stalled", 5, "stalled at t = 2.000 s"),
+    ("stopped", 130, "stopped at t = 2.000 s"),
 ])
 def test_verdicts_have_their_documented_exit_codes(kind, code, head):
     v = Verdict(kind, 2.0, "why")

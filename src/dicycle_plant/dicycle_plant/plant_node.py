@@ -385,9 +385,13 @@ class PlantNode(Node):
 
     def finish(self, stopped: bool) -> int:
         """After the run: stop taking commands, hand over the final state, write and say the
-        verdict; the exit code is the verdict's (docs/verdicts.md). Stopped by a signal: 0, no
-        verdict."""
+        verdict; the exit code is the verdict's (docs/verdicts.md). Stopped by a signal before
+        the run ended: the result says how far it got (verdict "stopped"), and the exit code is 0."""
         if stopped and not self.done:
+            self.stop_taking_commands()
+            self.record.stopped(self.loop.stamp_ns / NS, self.cfg.duration)
+            self.write_result()
+            self.get_logger().info(f"{self.record.verdict.line}; the run's account so far is its result")
             return 0
         self.stop_taking_commands()
         self._publish_diagnostics()

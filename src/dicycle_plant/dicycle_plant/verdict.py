@@ -10,8 +10,10 @@ Every run of the plant ends with exactly one verdict, an exit code and one line 
     stalled         5   no accepted wheel torque for ``stall_timeout`` (lockstep), or the loop
                         never answered t = 0 within ``start_timeout``
     node died       6   (the launcher's) a required node exited or failed to start
+    stopped       130   a signal ended the run before its duration: the plant's account of how far
+                        it got (the launcher's verdict is "stopped by signal")
 
-Exit code 1 is an internal error (the simulator refused a state), 2 bad parameters, 130 a signal.
+Exit code 1 is an internal error (the simulator refused a state), 2 bad parameters.
 """
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ from dicycle_common.numerics import numerics
 
 from .compiled import describe
 
-EXIT_CODES = {"balanced": 0, "fell": 3, "safe-stopped": 4, "stalled": 5, "node died": 6}
+EXIT_CODES = {"balanced": 0, "fell": 3, "safe-stopped": 4, "stalled": 5, "node died": 6, "stopped": 130}
 ACTIVE_STATES = ACTIVE        # BALANCING, PUSHBACK, REDUCED
 SAFE_STATES = SAFE            # SAFE_STOP, FALLEN
 REJECT_REASONS = ("foreign", "stale", "future", "non_finite", "out_of_range")
@@ -46,7 +48,8 @@ class Verdict:
     def line(self) -> str:
         head = {"fell": f"fell at t = {self.t:.3f} s", "stalled": f"stalled at t = {self.t:.3f} s",
                 "safe-stopped": f"safe-stopped (run ended at t = {self.t:.3f} s)",
-                "balanced": f"balanced (t = {self.t:.3f} s)"}.get(self.kind, self.kind)
+                "balanced": f"balanced (t = {self.t:.3f} s)",
+                "stopped": f"stopped at t = {self.t:.3f} s"}.get(self.kind, self.kind)
         return f"{head}: {self.detail}" if self.detail else head
 
 
@@ -219,6 +222,11 @@ class RunRecord:
             return self.end("safe-stopped", t, f"the controller balanced, then its last command came from "
                                                f"state {state_name(self.last_controller_state)}")
         return self.end("balanced", t, f"{duration:g} s simulated, no fall")
+
+    def stopped(self, t: float, duration: float) -> bool:
+        """A signal ended the run at sim time t [s], before its duration [s] (if nothing ended it
+        first): the result then says how far it got. True when this call recorded it."""
+        return self.end("stopped", t, f"by a signal, before the end of its {duration:g} s")
 
     def result(self, loop, cfg, failed, latencies_ms, deadlines: dict | None) -> dict:
         """The run's result (plant.json): verdict, counts, contact range, notes, deadlines.
