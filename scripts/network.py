@@ -2,8 +2,8 @@
 
     local (default)  the Fast DDS profile config/dds/local.xml: UDP on
                      127.0.0.1 only, unicast discovery on 127.0.0.1, no socket on any other
-                     interface; the data between this machine's participants through shared
-                     memory. ROS_AUTOMATIC_DISCOVERY_RANGE is set to SUBNET *because* the
+                     interface, no shared memory (a stopped reader froze its writers over
+                     it: config/dds/local.xml). ROS_AUTOMATIC_DISCOVERY_RANGE is set to SUBNET *because* the
                      profile already confines discovery: with LOCALHOST, rmw_fastrtps adds an
                      any-address locator to every participant, and Fast DDS then opens send
                      sockets on 0.0.0.0 and on every interface (measured with ss -ulpn).

@@ -6,7 +6,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "scripts"))
 from network import network_env  # noqa: E402
 
-# The project's local network settings (scripts/network.py: loopback UDP and shared memory only),
+# The project's local network settings (scripts/network.py: UDP on loopback only),
 # whatever the caller's environment says; every node a test starts inherits them.
 _env = network_env("local")
 os.environ.clear()

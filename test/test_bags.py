@@ -400,6 +400,36 @@ def test_the_player_refuses_a_bag_whose_messages_do_not_deserialise(tmp_path):
     assert "published" not in text
 
 
+@pytest.mark.parametrize("stopped", ["recorder", "rider_imu"])
+def test_a_node_off_the_loop_stopped_100_times_never_freezes_the_loop(tmp_path, stopped):
+    """The recorder, or the rider's IMU, stopped (SIGSTOP, as Ctrl-Z or a debugger) 100 times,
+    each time at another moment of its work: the lockstep loop runs 20 periods on while it is
+    stopped, every time. Over Fast DDS's shared-memory transport 4 of 200 stops of the recorder
+    and 14 of 200 of the rider IMU froze the loop until the process ran again
+    (config/dds/local.xml)."""
+    import signal as sig
+    from ros_helpers import finish, graph_process, wait_for_rows
+    from graph import state_rows
+    run = tmp_path / "run"
+    proc = graph_process(run, "--duration", "600", "--record", str(run / "bag"))
+    try:
+        wait_for_rows(proc, run, 100, timeout=120)
+        pid = json.loads((run / "pids.json").read_text())[stopped]
+        for k in range(100):
+            os.kill(pid, sig.SIGSTOP)
+            try:
+                wait_for_rows(proc, run, state_rows(run) + 20, timeout=10)
+            except pytest.fail.Exception as err:
+                pytest.fail(f"stop {k + 1} of 100 of the {stopped} froze the loop: {err}")
+            finally:
+                os.kill(pid, sig.SIGCONT)
+            wait_for_rows(proc, run, state_rows(run) + 5, timeout=10)    # it runs again meanwhile
+    finally:
+        proc.send_signal(sig.SIGINT)
+        code, out = finish(proc, 60)
+    assert code == 130, out
+
+
 @pytest.mark.parametrize("starved", ["recorder", "rider_imu"])
 def test_a_node_off_the_loop_starved_for_350_periods_loses_nothing(tmp_path, starved):
     """The recorder, or the rider's IMU (which the loop does not wait for), stopped (SIGSTOP, as

@@ -1,13 +1,15 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
   dicycle's default Fast DDS profile: nothing beyond this machine (docs/network.md).
-  Every participant discovers its peers over UDP on 127.0.0.1 only, by unicast (no multicast),
-  and binds no socket on any other interface. Its data goes through shared memory: the default
-  unicast locators are left to the two transports, so each participant announces an SHM
-  locator beside its UDP one on 127.0.0.1, and Fast DDS sends over SHM to a participant of this
-  machine (docs/performance.md: fewer UDP datagrams and less CPU per period). A SIGKILLed
-  process leaves its segment in /dev/shm; dicycle_common.shm_clean removes such zombies when a
-  graph starts.
+  Every participant talks over UDP on 127.0.0.1 only, discovers its peers by unicast on
+  127.0.0.1 (no multicast), and binds no socket on any other interface.
+  No shared-memory transport. It cut the loop's CPU per period by about 15 %, but over it a
+  reader stopped at the wrong moment (SIGSTOP, Ctrl-Z, a debugger) froze the writers that send
+  to it, and so the whole loop, until it ran again: 4 of 200 stops of the recorder and 14 of
+  200 of the rider IMU did (measured); over UDP 0 of 400, since a stopped reader's socket only
+  drops what it cannot hold. The place inside Fast DDS was not traced: the SHM port that a
+  writer and a reader share is the likely one (docs/performance.md, "A stopped reader froze
+  the loop"; test_bags.py).
   scripts/network.py points FASTRTPS_DEFAULT_PROFILES_FILE (Fast DDS 2.x, Jazzy) and
   FASTDDS_DEFAULT_PROFILES_FILE (3.x) here unless the run is opened with network "open".
 -->
@@ -21,18 +23,16 @@
         <maxInitialPeersRange>64</maxInitialPeersRange>
         <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
       </transport_descriptor>
-      <transport_descriptor>
-        <transport_id>dicycle_shm</transport_id>
-        <type>SHM</type>
-      </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="dicycle_local" is_default_profile="true">
       <rtps>
         <userTransports>
           <transport_id>dicycle_loopback</transport_id>
-          <transport_id>dicycle_shm</transport_id>
         </userTransports>
         <useBuiltinTransports>false</useBuiltinTransports>
+        <defaultUnicastLocatorList>
+          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+        </defaultUnicastLocatorList>
         <builtin>
           <!-- a killed process's endpoints are dropped after 5 s (default 20 s), so a ghost
                reader cannot hold a writer's acknowledgements or count at a start gate for long -->

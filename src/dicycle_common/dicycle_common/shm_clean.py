@@ -1,7 +1,7 @@
 """Fast DDS's shared-memory segments that a killed process left behind in /dev/shm.
 
-Every participant with Fast DDS's shared-memory transport (the local profile's, config/dds/local.xml;
-the open profile's built-in ones; any Fast DDS process of this machine that keeps its defaults)
+Every participant with Fast DDS's shared-memory transport (the open profile's built-in ones; any
+Fast DDS process of this machine that keeps its defaults; the local profile had it until 2026-12-22)
 maps a segment ``fastrtps_<16 characters>`` and holds a lock (flock) on its companion file
 ``..._el`` while it lives; at a clean exit it removes both. A process killed with SIGKILL
 cannot, so its 0.5 MB segment stays. A segment whose ``_el`` file nobody holds locked belongs
