@@ -7,9 +7,10 @@
                      profile already confines discovery: with LOCALHOST, rmw_fastrtps adds an
                      any-address locator to every participant, and Fast DDS then opens send
                      sockets on 0.0.0.0 and on every interface (measured with ss -ulpn).
-    open             config/dds/open.xml: Fast DDS's transports and discovery (every interface,
-                     multicast) with the same writer heartbeat as local, plus ROS_STATIC_PEERS for
-                     hosts multicast does not reach: a multi-machine graph.
+    open             config/dds/open.xml: Fast DDS's discovery (every interface, multicast) and
+                     its UDPv4 transport (FASTDDS_BUILTIN_TRANSPORTS, no shared memory) with the
+                     same writer heartbeat as local, plus ROS_STATIC_PEERS for hosts multicast
+                     does not reach: a multi-machine graph.
 
 Whatever the user's environment says (ROS_STATIC_PEERS, ROS_LOCALHOST_ONLY, a profiles file
 of their own), local stays local.
@@ -49,6 +50,7 @@ def network_env(mode: str, peers: str = "", environ=None) -> dict:
     else:
         for name in PROFILE_VARS:
             env[name] = OPEN_PROFILE
+        env["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"    # no shared memory: as local, config/dds/local.xml
         if peers:
             env["ROS_STATIC_PEERS"] = ";".join(p.strip() for p in peers.replace(";", ",").split(",") if p.strip())
     env["DICYCLE_NETWORK"] = mode
