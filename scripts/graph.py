@@ -592,14 +592,10 @@ def run_single_process(nodes, params_file, run_dir, stop: Stop, priority: int | 
             executor.spin_once(timeout_sec=0.1)
         drain(executor, instances, stop)            # the last period's messages reach the recorder
         if stop.signal is not None:
-            if not plant.done:
-                plant.record.stopped(plant.loop.stamp_ns / 1e9, plant.cfg.duration)
-            plant.write_result()
-            return stopped_outcome(stop.signal, plant.result())
+            return stopped_outcome(stop.signal, plant.stopped_result())
         if not plant.failed:
             plant.get_logger().info(plant.finish_summary())
-        result = plant.result()
-        plant.write_result()
+        result = plant.write_result()
         return Outcome(result["verdict"] if not plant.failed else "internal error",
                        result["verdict_line"], result)
     finally:

@@ -347,10 +347,20 @@ class PlantNode(Node):
         out["wall_timeline"] = dict(self.timeline, result=time.monotonic())
         return out
 
-    def write_result(self) -> None:
+    def write_result(self) -> dict:
+        """The result, written to result_json (when set) and returned: the one copy both use."""
+        result = self.result()
         if self.cfg.result_json:
             with open(self.cfg.result_json, "w", encoding="utf-8") as fh:
-                json.dump(self.result(), fh, indent=2)
+                json.dump(result, fh, indent=2)
+        return result
+
+    def stopped_result(self) -> dict:
+        """A signal ended the run: the verdict "stopped" at its t (unless the run had ended
+        already), and the result written."""
+        if not self.done:
+            self.record.stopped(self.loop.stamp_ns / NS, self.cfg.duration)
+        return self.write_result()
 
     def _publish_diagnostics(self):
         c = self.loop.counters
@@ -389,17 +399,14 @@ class PlantNode(Node):
         the run ended: the result says how far it got (verdict "stopped"), and the exit code is 0."""
         if stopped and not self.done:
             self.stop_taking_commands()
-            self.record.stopped(self.loop.stamp_ns / NS, self.cfg.duration)
-            self.write_result()
-            self.get_logger().info(f"{self.record.verdict.line}; the run's account so far is its result")
+            self.get_logger().info(f"{self.stopped_result()['verdict_line']}; the run's account so far is its result")
             return 0
         self.stop_taking_commands()
         self._publish_diagnostics()
         if not self.failed:
             self.flush_outputs()
             self.get_logger().info(self.finish_summary())
-        result = self.result()
-        self.write_result()
+        result = self.write_result()
         for note in result["notes"]:
             self.get_logger().warn(note)
         self.get_logger().info(f"verdict: {result['verdict_line']} (exit code {result['exit_code']})")
