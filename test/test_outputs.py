@@ -1,9 +1,15 @@
 """Nothing a user does by mistake damages a recorded result: an output path that is taken is
 refused before anything is written, with exit 2 and one line (issue 42, point 1)."""
 
+import contextlib
+import errno
+import json
 import os
 import subprocess
 import sys
+
+import pytest
+import yaml
 
 from conftest import ROOT
 
@@ -82,3 +88,54 @@ def test_params_yaml_holds_every_parameter_of_every_node_defaults_included(tmp_p
         assert missing == [], (spec.name, missing)
     controller = doc["controller"]["ros__parameters"]
     assert {"k1", "k2", "k3", "k4"} <= set(controller)
+
+
+@contextlib.contextmanager
+def small_disk(path, size):
+    """A tmpfs of `size` at `path` (this test's own mount, removed afterwards)."""
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs needs root")
+    path.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], check=True)
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], check=True)
+
+
+def test_an_atomic_write_that_meets_a_full_disk_keeps_the_old_file_and_names_the_new(tmp_path):
+    from dicycle_common.atomic import write_json_atomic
+
+    with small_disk(tmp_path / "disk", "8k") as disk:
+        target = disk / "summary.json"
+        write_json_atomic(target, {"verdict": "balanced"})
+        with pytest.raises(OSError) as err:
+            write_json_atomic(target, {"verdict": "x" * 20_000})
+        assert err.value.errno == errno.ENOSPC and err.value.filename == str(target)
+        assert json.loads(target.read_text()) == {"verdict": "balanced"}
+        assert os.listdir(disk) == ["summary.json"]  # no temporary file left behind
+
+
+@pytest.mark.parametrize(
+    "size, how",
+    [("8k", SHORT), ("64k", ["--duration", "30", "--state-csv"])],
+    ids=["before-the-run-batch", "during-the-run-graph"],
+)
+def test_a_full_disk_ends_a_run_with_one_verdict_line_exit_2_and_no_truncated_file(
+    tmp_path, size, how
+):
+    """A full disk under the run folder: no traceback, one verdict line with exit code 2, and
+    no summary.json, plant.json or params.yaml cut short (issue 41, point 5)."""
+    with small_disk(tmp_path / "disk", size) as disk:
+        done = run([sys.executable, GRAPH, *how, "--run-dir", str(disk / "run")], tmp_path)
+        out = done.stdout + done.stderr
+        assert done.returncode == 2, out
+        assert "Traceback" not in out
+        verdicts = [ln for ln in out.splitlines() if "verdict:" in ln]
+        assert len(verdicts) == 1 and "cannot write the run's files" in verdicts[0], out
+        assert "No space left on device" in verdicts[0]
+        for name in ("summary.json", "plant.json", "pids.json"):
+            if (disk / "run" / name).exists():
+                json.loads((disk / "run" / name).read_text())  # whole, or not there
+        if (disk / "run" / "params.yaml").exists():
+            assert yaml.safe_load((disk / "run" / "params.yaml").read_text())["plant"]

@@ -23,10 +23,10 @@ ends the run at once, "stalled", as the plant's stall check would after stall_ti
 
 from __future__ import annotations
 
-import json
 import time
 from types import SimpleNamespace
 
+from dicycle_common.atomic import write_json_atomic
 from dicycle_common.defaults import package_defaults, table_values
 from dicycle_common.errors import ParameterError
 from dicycle_controller.controller import BalanceController
@@ -331,6 +331,5 @@ def run(doc: dict, bag_writer=None, on_period=None) -> dict:
         "pedal": energy.pedal,
     }
     if cfg.result_json:
-        with open(cfg.result_json, "w", encoding="utf-8") as fh:
-            json.dump(result, fh, indent=2)
+        write_json_atomic(cfg.result_json, result)
     return result

@@ -5,6 +5,7 @@ EXIT_CODES = {
     "balanced": 0,
     "internal error": 1,  # the simulator refused a state, or a launcher's own failure
     "bad parameters": 2,  # the launcher's check or a node's
+    "cannot write": 2,  # the launcher: the run's folder or files (a full disk, no permission)
     "fell": 3,
     "safe-stopped": 4,
     "stalled": 5,

@@ -31,6 +31,8 @@ import zlib
 import numpy as np
 import yaml
 
+from dicycle_common.atomic import write_json_atomic
+
 from .paths import ROOT, RUNS, SCENARIOS
 
 CONDITIONS = ("forward_flat", "backward_flat", "forward_bump", "backward_bump", "rapid_stop")
@@ -267,8 +269,7 @@ def run(
         "wall_time_s": time.monotonic() - start,
         "outcome": outcome(run_dir, code),
     }
-    with open(os.path.join(run_dir, "entry.json"), "w", encoding="utf-8") as fh:
-        json.dump(entry, fh, indent=2)
+    write_json_atomic(os.path.join(run_dir, "entry.json"), entry)
     return entry
 
 

@@ -36,6 +36,9 @@ import time
 
 import yaml
 
+from dicycle_common.atomic import write_json_atomic, write_text_atomic
+from dicycle_common.exit_codes import EXIT_CODES
+
 from .in_process import run_batch, run_single_process
 from .network import MODES, network_env
 from .outcome import Outcome, code_version, priority_lines, run_label, run_summary
@@ -204,6 +207,18 @@ def main(argv=None) -> int:
 
     # what killed DDS processes left in /dev/shm (dicycle_common/shm_clean.py)
     remove_zombie_segments()
+    try:
+        return _prepare_and_run(args, argv, nodes, run_dir, env)
+    except OSError as err:  # a full disk, a folder made read-only meanwhile: one line, no trace
+        print(
+            f"[graph] verdict: cannot write the run's files: {err} (exit code "
+            f"{EXIT_CODES['cannot write']})",
+            flush=True,
+        )
+        return EXIT_CODES["cannot write"]
+
+
+def _prepare_and_run(args, argv, nodes, run_dir, env) -> int:
     if args.overwrite and os.path.isdir(run_dir):
         removed = clear_run(run_dir)
         if removed:
@@ -213,19 +228,17 @@ def main(argv=None) -> int:
         doc = effective_parameters(args.params, args, nodes)
     except (OSError, ValueError, yaml.YAMLError) as err:
         print(f"[graph] bad parameters: {err}", file=sys.stderr, flush=True)
-        with open(os.path.join(run_dir, "summary.json"), "w", encoding="utf-8") as fh:
-            json.dump(
-                {
-                    "verdict": "bad parameters",
-                    "verdict_line": f"bad parameters: {err}",
-                    "exit_code": 2,
-                    "nodes": [n.name for n in nodes],
-                    "argv": sys.argv[1:] if argv is None else argv,
-                    "plant": None,
-                },
-                fh,
-                indent=2,
-            )
+        write_json_atomic(
+            os.path.join(run_dir, "summary.json"),
+            {
+                "verdict": "bad parameters",
+                "verdict_line": f"bad parameters: {err}",
+                "exit_code": 2,
+                "nodes": [n.name for n in nodes],
+                "argv": sys.argv[1:] if argv is None else argv,
+                "plant": None,
+            },
+        )
         print(f"[graph] verdict: bad parameters: {err} (exit code 2)", flush=True)
         return 2
     if "plant" in doc and any(n.name == "plant" for n in nodes):
@@ -252,8 +265,7 @@ def main(argv=None) -> int:
             }
         )
     params_file = os.path.join(run_dir, "params.yaml")
-    with open(params_file, "w", encoding="utf-8") as fh:
-        yaml.safe_dump(doc, fh, sort_keys=False)
+    write_text_atomic(params_file, yaml.safe_dump(doc, sort_keys=False))
 
     stop = Stop()
 
@@ -334,27 +346,15 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
         logs = [c.log.name for c in stop.children]
     wall = time.monotonic() - start
     summary = run_summary(run_dir, outcome, nodes, wall, stop, args, argv)
-    with open(os.path.join(run_dir, "summary.json"), "w", encoding="utf-8") as fh:
-        json.dump(summary, fh, indent=2)
-    with open(
-        os.path.join(run_dir, "graph.json"), "w", encoding="utf-8"
-    ) as fh:  # kept for older tools
-        json.dump(
-            {
-                k: summary[k]
-                for k in (
-                    "nodes",
-                    "single_process",
-                    "exit_code",
-                    "wall_time_s",
-                    "signal",
-                    "children",
-                    "argv",
-                )
-            },
-            fh,
-            indent=2,
-        )
+    write_json_atomic(os.path.join(run_dir, "summary.json"), summary)
+    write_json_atomic(  # kept for older tools
+        os.path.join(run_dir, "graph.json"),
+        {
+            k: summary[k]
+            for k in ("nodes", "single_process", "exit_code", "wall_time_s", "signal", "children")
+        }
+        | {"argv": summary["argv"]},
+    )
     if args.record and os.path.exists(os.path.join(args.record, "metadata.yaml")):
         try:
             from dicycle_analysis.bags import annotate

@@ -3,13 +3,14 @@ stop (SIGINT, then SIGKILL), and die with the launcher (no orphans). Free of rcl
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
+
+from dicycle_common.atomic import write_json_atomic
 
 from .outcome import Outcome, failure_reason, how_it_exited, read_result, stopped_outcome
 from .specs import LOOP_NODES, NodeSpec
@@ -177,9 +178,14 @@ def run_processes(
     launch: str = "fork",
 ) -> Outcome:
     stop.timeline["launched"] = time.monotonic()
-    stop.launch = start_nodes(nodes, params_file, run_dir, stop, env, priority, launch)
-    with open(os.path.join(run_dir, "pids.json"), "w", encoding="utf-8") as fh:
-        json.dump({c.spec.name: c.proc.pid for c in stop.children}, fh)
+    try:
+        stop.launch = start_nodes(nodes, params_file, run_dir, stop, env, priority, launch)
+        write_json_atomic(
+            os.path.join(run_dir, "pids.json"), {c.spec.name: c.proc.pid for c in stop.children}
+        )
+    except OSError:  # a log or pids.json could not be written: no node may run on
+        stop_children(stop.children, FAULT_GRACE)
+        raise
     plant = next((c for c in stop.children if c.spec.name == "plant"), None)
     dead = None
     while stop.signal is None and dead is None:

@@ -7,7 +7,6 @@ Publishes   state (dicycle_msgs/PlantState), /clock (rosgraph_msgs/Clock),
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -22,6 +21,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
+from dicycle_common.atomic import write_json_atomic
 from dicycle_common.cdr import light_types
 from dicycle_common.log_throttle import LogThrottle
 from dicycle_common.node_main import node_main
@@ -428,8 +428,7 @@ class PlantNode(Node):
         """The result, written to result_json (when set) and returned: the one copy both use."""
         result = self.result()
         if self.cfg.result_json:
-            with open(self.cfg.result_json, "w", encoding="utf-8") as fh:
-                json.dump(result, fh, indent=2)
+            write_json_atomic(self.cfg.result_json, result)
         return result
 
     def stopped_result(self) -> dict:
