@@ -16,6 +16,8 @@ from conftest import ROOT, fresh_python_json
 SRC = Path(ROOT, "src")
 PURE = {
     "dicycle_common": (
+        "atomic",
+        "progress",
         "errors",
         "exit_codes",
         "defaults",
@@ -95,6 +97,7 @@ PURE = {
         "parameters",
         "outcome",
         "outputs",
+        "liveness",
         "processes",
         "graph",
         "experiment",

@@ -227,3 +227,34 @@ def test_the_launcher_kills_a_node_deaf_to_sigint_after_its_stacks_and_says_so(t
     assert "deaf_to_sigint" in log  # SIGUSR1's dump came before the kill
     problems = stop_problems(children)
     assert list(problems) == ["deaf"] and "killed with SIGKILL" in problems["deaf"][0]
+
+
+def test_a_teardown_that_held_the_gil_is_a_stop_problem_of_the_run(tmp_path):
+    """Measured on cf5c450: such a node exited with code 1 after 3.5 s, and the run's summary had
+    stop_problems {} and printed no warning (issue 41, point 3). The launcher's account names it
+    now, from its exit code (faulthandler writes no watchdog line)."""
+    from dicycle_launch.outcome import stop_problems
+    from dicycle_launch.processes import Child, stop_children
+    from dicycle_launch.specs import NodeSpec
+
+    code = PRELUDE + textwrap.dedent(f"""
+        import ctypes
+        print("{READY}", flush=True)
+        stopped.wait(30)
+        watch = StopWatch("plant", teardown_limit=0.3).start()
+        watch.teardown(0)
+        libc = ctypes.PyDLL(None)
+        mutex = ctypes.create_string_buffer(64)
+        libc.pthread_mutex_lock(mutex)
+        libc.pthread_mutex_lock(mutex)
+    """)
+    log = open(tmp_path / "plant.log", "w+", encoding="utf-8")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=log, text=True, start_new_session=True)  # fmt: skip
+    wait_ready(proc)
+    child = Child(NodeSpec("plant", "pkg", "exe", "m:C"), proc, log)
+    stop_children([child], grace=10.0)
+    assert child.code == 1 and not child.killed
+    problems = stop_problems([child])
+    assert list(problems) == ["plant"], problems
+    assert problems["plant"] == ["ended with exit code 1, not 0 (see plant.log)"]

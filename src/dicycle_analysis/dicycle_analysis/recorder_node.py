@@ -25,6 +25,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from dicycle_common.errors import ParameterError
 from dicycle_common.node_main import node_main
 from dicycle_common.output_gate import OutputGate, matched_writers
+from dicycle_common.progress import counter as progress_counter
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 
 from .bags import DICYCLE_TOPICS, BagError, BagWriter
@@ -88,6 +89,7 @@ PARAMETERS = {
 class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__("recorder", **kwargs)
+        self.progress = progress_counter()
         v = declare_from_table(
             self, PARAMETERS, package_defaults("dicycle_analysis", "recorder.yaml")
         )
@@ -178,6 +180,7 @@ class RecorderNode(Node):
         def write(raw: bytes):
             if not self.closed:
                 self.bag.write(topic, raw)
+                self.progress.tick()
                 self.last_write = time.monotonic()
                 self.wrote = True
 

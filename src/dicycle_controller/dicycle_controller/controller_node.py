@@ -40,6 +40,7 @@ from dicycle_common.executors import SideInput
 from dicycle_common.node_main import node_main
 from dicycle_common.output_gate import OutputGate, parse_wait_readers
 from dicycle_common.pairing import StampPairing
+from dicycle_common.progress import counter as progress_counter
 from dicycle_common.qos import reliable_input, reliable_output
 from dicycle_common.ros_params import declare_from_table, package_defaults
 from dicycle_common.wire import publish_cdr, subscribe_cdr
@@ -59,6 +60,7 @@ def stamp_ns(stamp) -> int:
 class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("controller", **kwargs)
+        self.progress = progress_counter()
         self.values = declare_from_table(
             self, PARAMETERS, package_defaults("dicycle_controller", "controller.yaml")
         )
@@ -288,6 +290,7 @@ class ControllerNode(Node):
         publish_cdr(
             self.torque_pub, torque_message(header, cmd, self.cfg.command_token, self.types)
         )
+        self.progress.tick()
         self._publish_status(header.stamp, cmd, speed)
 
     def _publish_status(self, stamp, cmd, speed):

@@ -27,6 +27,7 @@ from dicycle_common.log_throttle import LogThrottle
 from dicycle_common.node_main import node_main
 from dicycle_common.output_gate import OutputGate, parse_wait_readers
 from dicycle_common.pairing import StampPairing
+from dicycle_common.progress import counter as progress_counter
 from dicycle_common.qos import reliable_input, reliable_output
 from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 from dicycle_common.wire import publish_cdr, subscribe_cdr
@@ -41,6 +42,7 @@ from .tracker import TiltTracker
 class EstimatorNode(Node):
     def __init__(self, **kwargs):
         super().__init__("estimator", **kwargs)
+        self.progress = progress_counter()
         self._warn_encoder, self._warn_drop = LogThrottle(1.0), LogThrottle(1.0)
         table = {**SENSOR_PARAMETERS, **ESTIMATOR_PARAMETERS}
         values = declare_from_table(self, table, node_defaults("sensors.yaml", "estimator.yaml"))
@@ -163,6 +165,7 @@ class EstimatorNode(Node):
         if est is None:
             return
         publish_cdr(self.tilt_pub, tilt_message(msg, est, self.tracker, self.types))
+        self.progress.tick()
         if self.imu_pub.get_subscription_count():  # off the control loop: only for readers
             publish_cdr(self.imu_pub, orientation_message(msg, est, self.body_sensor))
 

@@ -25,6 +25,7 @@ from dicycle_common.executors import set_polled
 from dicycle_common.log_throttle import LogThrottle
 from dicycle_common.node_main import node_main
 from dicycle_common.output_gate import OutputGate
+from dicycle_common.progress import counter as progress_counter
 from dicycle_common.qos import off_loop_input, reliable_output
 from dicycle_common.ros_params import declare_from_table, refuse_live_changes
 from dicycle_msgs.msg import PlantState
@@ -40,6 +41,7 @@ from .sensors import SensorError
 class ImuNode(Node):
     def __init__(self, **kwargs):
         super().__init__("imu", **kwargs)
+        self.progress = progress_counter()
         self._warn_cdr, self._warn_sensor = LogThrottle(1.0), LogThrottle(1.0)
         table = {**SENSOR_PARAMETERS, **IMU_PARAMETERS}
         values = declare_from_table(self, table, node_defaults("sensors.yaml", "imu.yaml"))
@@ -94,6 +96,7 @@ class ImuNode(Node):
             return
         if stamp != self._last_stamp:  # a re-sent state is answered with its sample again
             self._last_stamp = stamp
+            self.progress.tick()
             self.backlog.add(data)
         imu_readers = self.pub.get_subscription_count()
         encoder_readers = self.enc_pub.get_subscription_count() if self.enc_pub is not None else 0

@@ -21,7 +21,7 @@ the controller (--token sets it, for a graph split over hosts). DDS stays on thi
 unless --network open (dicycle_launch/network.py, docs/network.md).
 
 Every run ends with one verdict line and <run>/summary.json (docs/verdicts.md). Exit codes:
-0 balanced, 3 fell, 4 safe-stopped, 5 stalled, 6 a node died, 2 bad parameters (the
+0 balanced, 3 fell, 4 safe-stopped, 5 stalled, 6 a node died, 8 a node hung, 2 bad parameters (the
 launcher's check or a node's), 1 internal error, 130 stopped by a signal.
 """
 
@@ -341,7 +341,7 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
         logs = [log_path]
     else:
         outcome = run_processes(
-            nodes, params_file, run_dir, stop, env, args.realtime_priority, args.launch
+            nodes, params_file, run_dir, stop, env, args.realtime_priority, args.launch, plant
         )
         logs = [c.log.name for c in stop.children]
     wall = time.monotonic() - start

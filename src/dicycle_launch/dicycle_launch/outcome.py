@@ -25,6 +25,7 @@ class Outcome:
     def exit_code(self) -> int:
         if self.plant is not None and self.kind not in (
             "node died",
+            "node hung",
             "bad parameters",
             "stopped by signal",
         ):
@@ -153,6 +154,10 @@ def stop_problems(children) -> dict:
             lines.append(
                 "did not end after SIGINT: killed with SIGKILL (its Python stacks are in "
                 f"{os.path.basename(c.log.name)})"
+            )
+        elif c.code not in (0, None) and not lines:  # e.g. faulthandler ended a teardown
+            lines.append(  # that held the GIL: its stacks, but no watchdog line, in the log
+                f"ended with {how_it_exited(c.code)}, not 0 (see {os.path.basename(c.log.name)})"
             )
         if lines:
             problems[c.spec.name] = lines

@@ -11,7 +11,10 @@ import time
 from dataclasses import dataclass, field
 
 from dicycle_common.atomic import write_json_atomic
+from dicycle_common.progress import ENV as PROGRESS_ENV
+from dicycle_common.progress import Board
 
+from .liveness import Watch, plant_bound, process_stopped
 from .outcome import Outcome, failure_reason, how_it_exited, read_result, stopped_outcome
 from .specs import LOOP_NODES, NodeSpec
 
@@ -57,20 +60,22 @@ def die_with_launcher(sig: int):
     return setup
 
 
-def stop_children(children, grace: float = STOP_GRACE):
-    """SIGINT every node, the recorder last (it drains what the others still sent), SIGKILL
-    what is left after `grace` seconds, SIGUSR1 first (a node prints its threads' Python
-    stacks to its log: stop_watch.py)."""
+def stop_children(children, grace: float = STOP_GRACE, recorder_grace: float | None = None):
+    """SIGINT every node, the recorder last (it drains what the others still sent; after
+    `recorder_grace`, default `grace`), SIGKILL what is left after `grace` seconds, SIGUSR1
+    first (a node prints its threads' Python stacks to its log: stop_watch.py). A stopped
+    process (SIGSTOP, Ctrl-Z) gets SIGCONT after the SIGINT, so it can end as the others."""
     first = [c for c in children if c.spec.name != "recorder"]
     last = [c for c in children if c.spec.name == "recorder"]
     _stop(first, grace)
-    _stop(last, grace)
+    _stop(last, grace if recorder_grace is None else recorder_grace)
 
 
 def _stop(children, grace):
     for c in children:
         if c.proc.poll() is None:
             c.proc.send_signal(signal.SIGINT)
+            c.proc.send_signal(signal.SIGCONT)
     deadline = time.monotonic() + grace
     for c in children:
         try:
@@ -124,7 +129,14 @@ def node_module(spec: NodeSpec) -> str:
 
 
 def start_nodes(
-    nodes, params_file, run_dir, stop: Stop, env: dict, priority: int | None, launch: str
+    nodes,
+    params_file,
+    run_dir,
+    stop: Stop,
+    env: dict,
+    priority: int | None,
+    launch: str,
+    board: Board | None = None,
 ) -> str:
     """Start each node as its own process: forked from this launcher after it has imported the
     nodes' pure modules once (launch "fork", dicycle_common/forked.py), or as a new interpreter
@@ -146,6 +158,8 @@ def start_nodes(
             print(f"[graph] nodes start as new interpreters, not forked: {why}", flush=True)
     for spec in nodes:
         node_env = node_environment(env)
+        if board is not None:
+            node_env[PROGRESS_ENV] = board.env_for(spec.name)
         if priority and spec.name in LOOP_NODES:
             node_env[PRIORITY_ENV] = str(priority)
         log = open(os.path.join(run_dir, f"{spec.name}.log"), "w", encoding="utf-8")
@@ -176,36 +190,59 @@ def run_processes(
     env: dict,
     priority: int | None = None,
     launch: str = "fork",
+    plant_params: dict | None = None,
 ) -> Outcome:
     stop.timeline["launched"] = time.monotonic()
+    plant_params = plant_params or {}
     try:
-        stop.launch = start_nodes(nodes, params_file, run_dir, stop, env, priority, launch)
+        board = Board(os.path.join(run_dir, "progress.bin"), [spec.name for spec in nodes])
+        stop.launch = start_nodes(nodes, params_file, run_dir, stop, env, priority, launch, board)
         write_json_atomic(
             os.path.join(run_dir, "pids.json"), {c.spec.name: c.proc.pid for c in stop.children}
         )
     except OSError:  # a log or pids.json could not be written: no node may run on
         stop_children(stop.children, FAULT_GRACE)
         raise
+    watch = Watch(
+        LOOP_NODES,
+        plant_bound(
+            plant_params.get("mode", "lockstep"), float(plant_params.get("stall_timeout", 2.0))
+        ),
+    )
     plant = next((c for c in stop.children if c.spec.name == "plant"), None)
-    dead = None
-    while stop.signal is None and dead is None:
+    dead = hung = None
+    while stop.signal is None and dead is None and hung is None:
         if plant is not None and plant.proc.poll() is not None:
             break
         dead = next(
             (c for c in stop.children if c is not plant and c.proc.poll() is not None), None
         )
         if dead is None:
+            hung = watch.observe(
+                time.monotonic(),
+                board.read(),
+                {c.spec.name: process_stopped(c.proc.pid) for c in stop.children},
+            )
+        if dead is None and hung is None:
             time.sleep(0.02)
-    stop.timeline["plant_exited" if dead is None and plant is not None else "first_exit"] = (
-        time.monotonic()
-    )
+    fault = dead is not None or hung is not None
+    stop.timeline["first_exit" if fault or plant is None else "plant_exited"] = time.monotonic()
+    fault = fault or stop.signal is not None
+    if not fault and plant is not None:  # the plant's verdict a fault (fell, ...): end in 1 s
+        ended = read_result(os.path.join(run_dir, "plant.json"))
+        fault = ended is None or ended.get("exit_code") != 0
     stop_children(
-        stop.children, STOP_GRACE if dead is None and stop.signal is None else FAULT_GRACE
+        stop.children,
+        FAULT_GRACE if fault else STOP_GRACE,
+        recorder_grace=None if dead is not None or hung is not None else STOP_GRACE,
     )
     stop.timeline["all_exited"] = time.monotonic()
+    board.close()
     result = read_result(os.path.join(run_dir, "plant.json"))
     if stop.signal is not None:
         return stopped_outcome(stop.signal, result)
+    if hung is not None:
+        return Outcome("node hung", f"node hung: {hung}", result)
     if dead is None and plant is not None and plant.code == 2:
         dead = plant
     if dead is not None:

@@ -26,6 +26,7 @@ from dicycle_common.cdr import light_types
 from dicycle_common.log_throttle import LogThrottle
 from dicycle_common.node_main import node_main
 from dicycle_common.output_gate import OutputGate, parse_wait_readers
+from dicycle_common.progress import counter as progress_counter
 from dicycle_common.qos import reliable_input, reliable_output
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from dicycle_common.summary import StateCsvWriter
@@ -56,6 +57,7 @@ REFUSAL_DIAGNOSTICS_PERIOD = 0.1
 class PlantNode(Node):
     def __init__(self, **kwargs):
         super().__init__("plant", **kwargs)
+        self.progress = progress_counter()
         values = declare_from_table(
             self, PARAMETERS, package_defaults("dicycle_plant", "plant.yaml")
         )
@@ -351,6 +353,7 @@ class PlantNode(Node):
         self._last_publish_wall = time.monotonic()
         if self.loop.stamp_ns not in self._published_wall:
             self._published_wall[self.loop.stamp_ns] = self._last_publish_wall
+            self.progress.mark(self.loop.k)  # the launcher's liveness watch
             self._state_since = self._last_publish_wall
             while len(self._published_wall) > 1000:
                 self._published_wall.popitem(last=False)

@@ -1,0 +1,84 @@
+"""How far each node of a run has got, for the launcher's liveness watch: one 64-bit counter
+per node in a small file of the run folder that the launcher creates and maps, and each node
+maps and advances (the plant writes its period index, the others count their outputs: samples,
+tilts, torques, bag writes). No message, no DDS: a stopped or hung process simply stops its
+counter. A node started without the launcher's board (DICYCLE_PROGRESS unset) counts nothing.
+Free of rclpy."""
+
+from __future__ import annotations
+
+import mmap
+import os
+import struct
+
+ENV = "DICYCLE_PROGRESS"  # "<board file>:<slot>", set by the launcher for each node
+SLOTS = 32
+_SLOT = struct.Struct("<Q")
+
+
+class Board:
+    """The launcher's side: a zeroed board for `names` (slot i for names[i]) at `path`."""
+
+    def __init__(self, path, names):
+        if len(names) > SLOTS:
+            raise ValueError(f"at most {SLOTS} nodes on a progress board, got {len(names)}")
+        self.path = os.fspath(path)
+        self.names = list(names)
+        with open(self.path, "wb") as fh:
+            fh.write(bytes(SLOTS * _SLOT.size))
+        with open(self.path, "r+b") as fh:
+            self._map = mmap.mmap(fh.fileno(), SLOTS * _SLOT.size)
+
+    def env_for(self, name: str) -> str:
+        return f"{self.path}:{self.names.index(name)}"
+
+    def read(self) -> dict:
+        """{name: its counter now}."""
+        size = _SLOT.size
+        return {n: _SLOT.unpack_from(self._map, i * size)[0] for i, n in enumerate(self.names)}
+
+    def close(self) -> None:
+        self._map.close()
+
+
+class _Counter:
+    """A node's side: its slot of the board named in DICYCLE_PROGRESS."""
+
+    def __init__(self, spec: str):
+        path, _, slot = spec.rpartition(":")
+        with open(path, "r+b") as fh:
+            self._map = mmap.mmap(fh.fileno(), SLOTS * _SLOT.size)
+        self._offset = int(slot) * _SLOT.size
+        self.count = 0
+
+    def tick(self) -> None:
+        self.count += 1
+        _SLOT.pack_into(self._map, self._offset, self.count)
+
+    def mark(self, value: int) -> None:
+        self.count = value
+        _SLOT.pack_into(self._map, self._offset, value)
+
+
+class _NoBoard:
+    def tick(self) -> None:
+        pass
+
+    def mark(self, value: int) -> None:
+        pass
+
+
+_counter = None
+
+
+def counter():
+    """This process's counter (made once, from DICYCLE_PROGRESS; a no-op without it or when its
+    board cannot be opened: progress is only watched, never needed to run)."""
+    global _counter
+    if _counter is None:
+        spec = os.environ.get(ENV, "")
+        try:
+            _counter = _Counter(spec) if spec else _NoBoard()
+        except (OSError, ValueError):
+            _counter = _NoBoard()
+    return _counter
