@@ -345,3 +345,47 @@ def test_rows_name_their_blas_kernel_and_the_gain_map_says_when_kernels_are_mixe
     )
     assert out.returncode == 0, out.stdout + out.stderr
     assert "**Arithmetic: 2 OpenBLAS kernels**" in (tmp_path / "map2" / "gain_map.md").read_text()
+
+
+def test_the_sweeps_cluster_takes_work_only_from_its_own_client_and_serves_no_dashboard():
+    """Measured on cf5c450: any local process could connect to the sweep's scheduler
+    (127.0.0.1, no authentication) and run code in its workers, and port 8787 answered. Now:
+    TLS with the cluster's own temporary certificates; no HTTP route (issue 41, point 6)."""
+    import operator
+    import urllib.error
+    import urllib.request
+
+    from dask.distributed import Client
+    from distributed.security import Security
+
+    from dicycle_launch.sweep import local_cluster
+
+    cluster = local_cluster(1)
+    try:
+        address = cluster.scheduler_address
+        assert address.startswith("tls://127.0.0.1:"), address
+        with Client(cluster) as own:
+            assert own.submit(operator.add, 40, 2).result(timeout=60) == 42
+        refused = {}
+        for label, connect in (
+            ("no certificate", lambda: Client(address, timeout=5)),
+            ("certificates of its own", lambda: Client(address, security=Security.temporary(),
+                                                       timeout=5)),
+            ("plain TCP", lambda: Client(address.replace("tls://", "tcp://"), timeout=5)),
+        ):  # fmt: skip
+            try:
+                foreign = connect()
+            except (OSError, TypeError) as err:
+                refused[label] = type(err).__name__
+            else:
+                foreign.close()
+        assert set(refused) == {"no certificate", "certificates of its own", "plain TCP"}
+        ports = [s.getsockname()[1] for s in cluster.scheduler.http_server._sockets.values()]
+        assert ports and 8787 not in ports
+        for port in ports:
+            for path in ("/status", "/info/main/workers.html", "/json/counts.json", "/metrics"):
+                with pytest.raises(urllib.error.HTTPError) as err:
+                    urllib.request.urlopen(f"http://127.0.0.1:{port}{path}", timeout=10)
+                assert err.value.code == 404, path
+    finally:
+        cluster.close()

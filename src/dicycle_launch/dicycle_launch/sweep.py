@@ -10,7 +10,8 @@ for (subject, condition, repeat) with the spec's values on top, run by the batch
 bit what the node graph would run.
 
 Dask distributed: by default a LocalCluster on this machine (one single-threaded worker process
-per core, bound to 127.0.0.1, no dashboard); --scheduler tcp://HOST:PORT uses a running cluster
+per core, bound to 127.0.0.1, TLS with temporary certificates so that no other process can
+submit work, no dashboard unless --dashboard); --scheduler tcp://HOST:PORT uses a running cluster
 unchanged (its workers need this workspace: `source scripts/env.sh` before `dask worker`).
 
 RESULTS.parquet is a directory of Parquet parts (pyarrow.parquet.read_table reads it as one
@@ -125,19 +126,47 @@ class Results:
         self.journal.close()
 
 
+# Dask's scheduler and workers always start an HTTP server (distributed 2026.8.0: Scheduler and
+# Worker call start_http_server whatever the dashboard option); without routes it serves
+# nothing (404 on every path), on a random loopback port instead of 8787. Set in the environment
+# too, for the worker processes.
+NO_HTTP_ROUTES = {
+    "DASK_DISTRIBUTED__SCHEDULER__HTTP__ROUTES": "[]",
+    "DASK_DISTRIBUTED__WORKER__HTTP__ROUTES": "[]",
+}
+
+
+def local_cluster(workers: int, dashboard: bool = False):
+    """A LocalCluster that takes work only from this process: TLS with temporary certificates
+    (Dask's Security.temporary: a CA and a key made in memory for this cluster; a client without
+    them cannot connect), bound to 127.0.0.1; no dashboard or other HTTP routes unless
+    `dashboard` (then at http://127.0.0.1:8787, or the next free port)."""
+    import dask
+    from dask.distributed import LocalCluster
+
+    quiet = {} if dashboard else NO_HTTP_ROUTES
+    os.environ.update(quiet)
+    with dask.config.set({"distributed.scheduler.http.routes": []} if quiet else {}):
+        return LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address="127.0.0.1:8787" if dashboard else None,
+            scheduler_kwargs={} if dashboard else {"dashboard_address": "127.0.0.1:0"},
+            security=True,
+            silence_logs=logging.ERROR,
+        )
+
+
 def client_for(args):
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
 
     if args.scheduler:
         return Client(args.scheduler), None
-    cluster = LocalCluster(
-        n_workers=args.workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        silence_logs=logging.ERROR,
-    )
+    cluster = local_cluster(args.workers, args.dashboard)
+    if args.dashboard:
+        print(f"[sweep] Dask dashboard: {cluster.dashboard_link}", flush=True)
     return Client(cluster), cluster
 
 
@@ -172,6 +201,11 @@ def main(argv=None) -> int:
     )
     ap.add_argument(
         "--scheduler", help="tcp://HOST:PORT of a running Dask scheduler instead of a LocalCluster"
+    )
+    ap.add_argument(
+        "--dashboard",
+        action="store_true",
+        help="serve the LocalCluster's Dask dashboard on 127.0.0.1:8787 (default: none)",
     )
     ap.add_argument("--flush-rows", type=int, default=25)
     ap.add_argument("--window", type=int, default=8, help="runs in flight per worker")
