@@ -17,6 +17,7 @@ SRC = Path(ROOT, "src")
 PURE = {
     "dicycle_common": (
         "atomic",
+        "audit",
         "progress",
         "errors",
         "exit_codes",

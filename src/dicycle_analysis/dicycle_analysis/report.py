@@ -252,6 +252,30 @@ def analyse_runs(path, typestore=None, options=DEFAULT_OPTIONS) -> list:
     ]
 
 
+def after_live_changes(params: dict, changes) -> tuple:
+    """(the parameters in force after the run's live changes, a note saying so, or ''): the
+    recorded parameters are the start's; the bag's live_parameter_changes (graph.py's audit)
+    say what changed, when."""
+    if not isinstance(changes, list) or not changes or not params:
+        return params, ""
+    params = {node: dict(values) for node, values in params.items()}
+    said = []
+    for change in changes:
+        node, name = change.get("node"), change.get("name")
+        if isinstance(params.get(node), dict) and name is not None:
+            params[node][name] = change.get("value")
+            said.append(
+                f"{node}.{name} {change.get('was')!r} -> {change.get('value')!r} at t = "
+                f"{float(change.get('t', math.nan)):.3f} s"
+            )
+    if not said:
+        return params, ""
+    return params, (
+        f"parameters changed live during the run ({'; '.join(said)}): the margins are of the "
+        "loop after the last change; the swing figures cover the whole bag"
+    )
+
+
 def analyse_bag(
     path, typestore=None, options=DEFAULT_OPTIONS, window=None, collected=None
 ) -> dict:
@@ -276,6 +300,7 @@ def analyse_bag(
                 f"bag {path}: the window {window[0]:g}-{window[1]:g} s holds fewer than 16 samples"
             )
     params = custom.get("parameters", {}) if isinstance(custom.get("parameters"), dict) else {}
+    params, live_note = after_live_changes(params, custom.get("live_parameter_changes"))
     result = custom.get("dicycle_result") if isinstance(custom.get("dicycle_result"), dict) else {}
     out = {
         "bag": str(path),
@@ -295,7 +320,9 @@ def analyse_bag(
         else None,
         "sources": {},
         "band_hz": [options.f_min, options.f_max],
-        "notes": ([damage] if damage else []) + [f"IMU axes: {w}" for w in axis_notes],
+        "notes": ([damage] if damage else [])
+        + [f"IMU axes: {w}" for w in axis_notes]
+        + ([live_note] if live_note else []),
         "axis_warnings": list(axis_notes),
         "damage": damage,
         "window_s": None if window is None else [float(window[0]), float(window[1])],

@@ -3,6 +3,7 @@
 /**:
   ros__parameters:
     mode: electric               # "electric", "hybrid" (pedals set the tracked speed) or "manual" (no motor torque)
+    live_tuning: true            # accept live changes of the gains and rules (each one audited); false: refuse every change
     k1: 340.0                    # current per tilt [A/rad]
     k2: 0.0                      # current per tilt cubed [A/rad^3]
     k3: 40.0                     # current per tilt rate [A·s/rad]

@@ -20,6 +20,14 @@ PARAMETERS = {
         None,
         None,
     ),
+    "live_tuning": (
+        bool,
+        "",
+        "accept live changes of the LIVE parameters (each one logged, printed by the launcher "
+        "and kept in the run's summary and bag); false: every change is refused",
+        None,
+        None,
+    ),
     "k1": (float, "A/rad", "current per tilt", -1e5, 1e5),
     "k2": (float, "A/rad^3", "current per tilt cubed", -1e5, 1e5),
     "k3": (float, "A·s/rad", "current per tilt rate", -1e5, 1e5),
@@ -251,6 +259,7 @@ class ControllerNodeConfig:
     encoder_wait: float
     command_token: int
     run_end: float = 0.0
+    live_tuning: bool = True
 
     @classmethod
     def from_values(cls, v: dict) -> "ControllerNodeConfig":
@@ -262,6 +271,7 @@ class ControllerNodeConfig:
             encoder_wait=float(v["encoder_wait"]),
             command_token=int(v["command_token"]),
             run_end=float(v["run_end"]),
+            live_tuning=bool(v["live_tuning"]),
         )
 
 

@@ -33,6 +33,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, UInt8
 from std_srvs.srv import SetBool
 
+from dicycle_common.audit import live_change_line
 from dicycle_common.cdr import light_types
 from dicycle_common.controller_states import BALANCED
 from dicycle_common.errors import ParameterError
@@ -61,6 +62,7 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("controller", **kwargs)
         self.progress = progress_counter()
+        self.last_command_stamp_ns = 0  # the sim time of the last command, for the audit
         self.values = declare_from_table(
             self, PARAMETERS, package_defaults("dicycle_controller", "controller.yaml")
         )
@@ -112,6 +114,12 @@ class ControllerNode(Node):
     # ---- parameters -----------------------------------------------------------------------
     def _on_set_parameters(self, params):
         changed = {p.name: p.value for p in params if p.name != "use_sim_time"}
+        if changed and not self.cfg.live_tuning:
+            return SetParametersResult(
+                successful=False,
+                reason=f"live tuning is off for this run (live_tuning false, graph.py "
+                f"--no-live-tuning): {sorted(changed)} not changed",
+            )
         fixed = sorted(set(changed) - set(LIVE))
         if fixed:
             return SetParametersResult(
@@ -121,9 +129,11 @@ class ControllerNode(Node):
             settings = settings_from_values({**self.values, **changed})
         except ParameterError as err:
             return SetParametersResult(successful=False, reason=str(err))
+        t = self.last_command_stamp_ns / NS
+        for name, value in changed.items():  # the audit: one line each (dicycle_common.audit)
+            self.get_logger().info(live_change_line(t, name, value, self.values[name]))
         self.values.update(changed)
         self.core.reconfigure(settings)
-        self.get_logger().info(f"controller parameters changed: {changed}")
         return SetParametersResult(successful=True)
 
     # ---- inputs ---------------------------------------------------------------------------
@@ -287,6 +297,7 @@ class ControllerNode(Node):
 
     # ---- outputs --------------------------------------------------------------------------
     def _publish(self, header, cmd, speed):
+        self.last_command_stamp_ns = header.stamp.sec * NS + header.stamp.nanosec
         publish_cdr(
             self.torque_pub, torque_message(header, cmd, self.cfg.command_token, self.types)
         )

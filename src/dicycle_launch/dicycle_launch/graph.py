@@ -37,6 +37,7 @@ import time
 import yaml
 
 from dicycle_common.atomic import write_json_atomic, write_text_atomic
+from dicycle_common.audit import describe, parse_change
 from dicycle_common.exit_codes import EXIT_CODES
 
 from .in_process import run_batch, run_single_process
@@ -118,6 +119,13 @@ def make_parser() -> argparse.ArgumentParser:
         "give the same one to every launcher of a graph split over hosts",
     )
     parser.add_argument("-p", action="append", default=[], metavar="NODE.NAME:=VALUE")
+    parser.add_argument(
+        "--no-live-tuning",
+        action="store_true",
+        help="the controller refuses every live parameter change (controller.live_tuning "
+        "false); without it each accepted change is printed and kept in summary.json and the "
+        "bag's metadata (live_changes)",
+    )
     parser.add_argument(
         "--run-label",
         default="graph",
@@ -339,6 +347,12 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
                 os.close(saved[0])
                 os.close(saved[1])
         logs = [log_path]
+        with open(log_path, encoding="utf-8", errors="replace") as fh:
+            for line in fh:  # the controller is the one node that takes live changes
+                change = parse_change(line)
+                if change is not None:
+                    stop.live_changes.append({"node": "controller", **change})
+                    print(f"[graph] {describe('controller', change)}", flush=True)
     else:
         outcome = run_processes(
             nodes, params_file, run_dir, stop, env, args.realtime_priority, args.launch, plant
@@ -365,6 +379,7 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
                 {k: summary[k] for k in ("verdict", "verdict_line", "exit_code")}
                 | {"plant": outcome.plant},
             )
+            annotate(args.record, "live_parameter_changes", stop.live_changes)
         except (ImportError, ValueError, OSError) as err:
             print(f"[graph] could not add the verdict to the bag's metadata: {err}", flush=True)
     rate = (

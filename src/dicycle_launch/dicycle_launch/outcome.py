@@ -194,6 +194,7 @@ def run_summary(run_dir: str, outcome: Outcome, nodes, wall: float, stop, args, 
         "signal": stop.signal,
         "children": {c.spec.name: c.code for c in stop.children},
         "stop_problems": stop_problems(stop.children),
+        "live_changes": stop.live_changes,
         "argv": sys.argv[1:] if argv is None else argv,
         "plant": outcome.plant,
     }

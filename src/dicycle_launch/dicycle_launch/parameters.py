@@ -122,6 +122,8 @@ def effective_parameters(path: str, args, nodes) -> dict:
         doc["controller"]["ros__parameters"].setdefault(
             "run_end", float(plant.get("duration", node_defaults(SPECS["plant"])["duration"]))
         )
+    if getattr(args, "no_live_tuning", False) and "controller" in names:
+        doc["controller"]["ros__parameters"]["live_tuning"] = False
     token = args.token if args.token is not None else secrets.randbelow(2**63 - 2) + 1
     for name in ("plant", "controller"):
         if name in names:

@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass, field
 
 from dicycle_common.atomic import write_json_atomic
+from dicycle_common.audit import LogTail, describe, parse_change
 from dicycle_common.progress import ENV as PROGRESS_ENV
 from dicycle_common.progress import Board
 
@@ -45,6 +46,7 @@ class Stop:
     children: list = field(default_factory=list)
     timeline: dict = field(default_factory=dict)  # launcher events [monotonic s]
     launch: str = ""  # how the node processes were started: fork, spawn, spawn (why)
+    live_changes: list = field(default_factory=list)  # {node, t, name, value, was}, in order
 
 
 def die_with_launcher(sig: int):
@@ -182,6 +184,16 @@ def start_nodes(
     return how
 
 
+def audit_changes(tails, changes: list) -> None:
+    """Append the live parameter changes the nodes' logs gained to `changes`, printing each."""
+    for node, tail in tails:
+        for line in tail.new_lines():
+            change = parse_change(line)
+            if change is not None:
+                changes.append({"node": node, **change})
+                print(f"[graph] {describe(node, change)}", flush=True)
+
+
 def run_processes(
     nodes,
     params_file,
@@ -210,8 +222,13 @@ def run_processes(
         ),
     )
     plant = next((c for c in stop.children if c.spec.name == "plant"), None)
+    tails = [(c.spec.name, LogTail(c.log.name)) for c in stop.children]
     dead = hung = None
+    polls = 0
     while stop.signal is None and dead is None and hung is None:
+        polls += 1
+        if polls % 10 == 0:  # every 0.2 s: the accepted live changes, printed as they come
+            audit_changes(tails, stop.live_changes)
         if plant is not None and plant.proc.poll() is not None:
             break
         dead = next(
@@ -238,6 +255,7 @@ def run_processes(
     )
     stop.timeline["all_exited"] = time.monotonic()
     board.close()
+    audit_changes(tails, stop.live_changes)
     result = read_result(os.path.join(run_dir, "plant.json"))
     if stop.signal is not None:
         return stopped_outcome(stop.signal, result)
