@@ -153,3 +153,9 @@ def test_a_stopped_node_ends_the_run_node_hung_within_2_s(tmp_path, name, mode, 
 
         meta = bag_metadata(run / "bag")
         assert meta["custom_data"]["dicycle_result"]["exit_code"] == 8
+        # ... and lost nothing: every loop topic holds every stamp up to where the plant stopped
+        account = summary["record_account"]
+        assert len(account) >= 7 and meta["custom_data"]["record_account"] == account
+        assert {topic: entry["missing"] for topic, entry in account.items()} == dict.fromkeys(
+            account, 0
+        )

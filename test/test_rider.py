@@ -239,3 +239,49 @@ def test_a_rider_csv_must_be_a_regular_file_of_bounded_size(tmp_path, monkeypatc
     monkeypatch.setattr(profiles, "MAX_CSV_BYTES", 50)
     with pytest.raises(ProfileError, match="more than 50"):
         read_csv_table(str(big))
+
+
+@pytest.mark.parametrize(
+    "extra, reason",
+    [
+        (["-p", "plant.wait_for_rider:=true"], "no rider source is declared"),
+        (["--with", "rider_profile", "-p", "rider_profile.profile:=csv", "-p",
+          "rider_profile.csv_file:={csv}"], "beyond plant.max_rider_torque 400 N·m"),
+        (["--with", "rider_profile", "-p", "rider_profile.profile:=sine", "-p",
+          "rider_profile.amplitude:=450.0"], "rider_profile.amplitude: a rider input of 450"),
+    ],
+    ids=["wait-for-no-rider", "csv-beyond-the-limit", "sine-beyond-the-limit"],
+)  # fmt: skip
+def test_a_rider_no_node_can_meet_is_refused_before_t_0(tmp_path, extra, reason):
+    """Measured on cf5c450: each stalled for 61.7-61.8 s and blamed 'no accepted wheel torque'
+    (issue 41, point 5). Now: bad parameters (exit 2) at once, the reason named, nothing run."""
+    import subprocess
+    import sys
+    import time
+
+    from conftest import ROOT
+
+    csv = tmp_path / "rider.csv"
+    csv.write_text("time,torque\n0,0\n1,50\n2,500\n3,0\n")
+    started = time.monotonic()
+    out = subprocess.run(
+        [sys.executable, f"{ROOT}/scripts/graph.py", "--duration", "5", "--run-dir",
+         str(tmp_path / "run"), *[a.format(csv=csv) for a in extra]],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    text = out.stdout + out.stderr
+    assert out.returncode == 2, text
+    assert reason in text and "Traceback" not in text
+    assert "[graph] verdict: bad parameters" in text
+    assert not (tmp_path / "run" / "pids.json").exists()  # no node was started
+    assert time.monotonic() - started < 30
+    if "csv" in extra[-1]:
+        assert "at t = 2 s" in text
+
+
+def test_a_profile_names_its_first_input_beyond_a_limit():
+    table = ((0.0, 0.0, 0.0), (1.0, 50.0, 0.0), (2.0, 10.0, -420.0), (3.0, 500.0, 0.0))
+    assert Profile("csv", table=table).first_beyond(400.0) == (2.0, 10.0, -420.0)
+    assert Profile("csv", table=table).first_beyond(600.0) is None
+    assert Profile("sine", amplitude=-450.0, start=1.5).first_beyond(400.0) == (1.5, -450.0, 0.0)
+    assert Profile("step", amplitude=400.0).first_beyond(400.0) is None  # the limit itself is in

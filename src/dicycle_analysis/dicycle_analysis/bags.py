@@ -36,6 +36,7 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from .msgdefs import message_definition
+from .record_account import StampRuns
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 
@@ -159,6 +160,7 @@ class BagWriter:
         typestore=None,
         log_time_offset_ns: int = 0,
         fast: bool = True,
+        track: tuple = (),
     ):
         if storage not in STORAGES:
             raise BagError(f"storage must be one of {sorted(STORAGES)}, got {storage!r}")
@@ -185,6 +187,8 @@ class BagWriter:
             )
         self._connections = {}
         self.counts = {}
+        # the header stamps written on these topics (record_account.StampRuns)
+        self.stamp_runs = {topic: StampRuns() for topic in track}
 
     def add_topic(self, topic: str, msgtype: str):
         if topic not in self._connections:
@@ -201,7 +205,10 @@ class BagWriter:
         return self._connections[topic]
 
     def write(self, topic: str, raw: bytes, stamp_ns: int | None = None) -> None:
-        stamp = (header_stamp_ns(raw) if stamp_ns is None else stamp_ns) + self.log_time_offset_ns
+        stamp = header_stamp_ns(raw) if stamp_ns is None else stamp_ns
+        if topic in self.stamp_runs:
+            self.stamp_runs[topic].add(stamp)
+        stamp += self.log_time_offset_ns
         connection = self._connections[topic]
         if self._fast_mcap:
             w = self._writer  # what rosbags' Writer.write keeps for metadata.yaml
@@ -224,6 +231,11 @@ class BagWriter:
             storage.bio.flush()
         elif isinstance(storage, Sqlite3Writer):
             storage.conn.commit()
+
+    def set_custom_data(self, key: str, value) -> None:
+        """Add one custom_data entry (JSON-encoded) to the bag's metadata, before close()."""
+        text = value if isinstance(value, str) else json.dumps(value)
+        self._writer.set_custom_data(str(key), text)
 
     def close(self) -> None:
         if self._writer is not None:

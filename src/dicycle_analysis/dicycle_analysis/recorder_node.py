@@ -28,7 +28,7 @@ from dicycle_common.output_gate import OutputGate, matched_writers
 from dicycle_common.progress import counter as progress_counter
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 
-from .bags import DICYCLE_TOPICS, BagError, BagWriter
+from .bags import DICYCLE_TOPICS, PERIOD_TOPICS, BagError, BagWriter
 from .bags import message_class as get_message
 
 DRAIN = 0.3  # after a stop signal, close once nothing arrived for this long [s]
@@ -110,9 +110,18 @@ class RecorderNode(Node):
             )
         try:
             offset = time.time_ns() if v["wall_clock_stamps"] else 0
-            self.bag = BagWriter(v["bag_path"], v["storage"], metadata, log_time_offset_ns=offset)
+            self.bag = BagWriter(
+                v["bag_path"], v["storage"], metadata, log_time_offset_ns=offset,
+                track=PERIOD_TOPICS,
+            )  # fmt: skip
         except BagError as err:
             raise ParameterError(str(err)) from err
+        # the run's period, for the account of its grid (the launcher's metadata says it)
+        plant = (metadata.get("parameters") or {}).get("plant") or {}
+        rate = plant.get("control_rate") or package_defaults("dicycle_plant", "plant.yaml").get(
+            "control_rate"
+        )
+        self.period_s = 1.0 / float(rate) if rate else None
         self.closed = False
         self.last_write = time.monotonic()
         self.wrote = False  # a message arrived: some publisher was matched
@@ -199,6 +208,19 @@ class RecorderNode(Node):
     def close(self):
         if not self.closed:
             self.closed = True
+            if self.period_s:  # which stamps of the grid each period topic holds
+                period_ns = round(self.period_s * 1e9)
+                self.bag.set_custom_data(
+                    "recorded_stamps",
+                    {
+                        "period_s": self.period_s,
+                        "runs": {
+                            topic: runs.runs(period_ns)
+                            for topic, runs in self.bag.stamp_runs.items()
+                            if runs.stamps
+                        },
+                    },
+                )
             self.bag.close()
             counts = ", ".join(f"{t} {n}" for t, n in self.bag.counts.items())
             self.get_logger().info(f"bag {self.bag.path} closed: {counts}")

@@ -10,6 +10,7 @@ EXIT_CODES = {
     "safe-stopped": 4,
     "stalled": 5,
     "node died": 6,  # the launcher's: a required node exited or failed to start
+    "record incomplete": 9,  # the launcher's: a balanced run whose bag misses stamps of its grid
     "node hung": 8,  # the launcher's: a node stopped making progress (dicycle_launch.liveness)
     # analyse.py and the player: the bag was damaged, and what could be read was analysed or
     # replayed (the damage note says what was lost and where reading stopped)

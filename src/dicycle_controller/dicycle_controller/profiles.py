@@ -73,6 +73,18 @@ class Profile:
         phase = self.f0 * s + (self.f1 - self.f0) * s * s / (2 * self.sweep_time)
         return self.amplitude * math.sin(2 * math.pi * phase), 0.0
 
+    def first_beyond(self, limit: float):
+        """(t [s], torque, pedal [N·m]) of the profile's first input beyond `limit` in magnitude
+        (what the plant refuses: its max_rider_torque), or None. A CSV is interpolated
+        linearly between its rows, so its rows hold its extremes; a step, sine or chirp
+        reaches |amplitude|."""
+        if self.kind == "csv":
+            return next(
+                ((t, tq, pd) for t, tq, pd in self.table if abs(tq) > limit or abs(pd) > limit),
+                None,
+            )
+        return (self.start, self.amplitude, 0.0) if abs(self.amplitude) > limit else None
+
     @cached_property
     def _columns(self):
         """(times, torques, pedal torques) of the CSV rows, built once."""

@@ -288,6 +288,36 @@ def _prepare_and_run(args, argv, nodes, run_dir, env) -> int:
             signal.signal(s, handler)
 
 
+def account_of_recording(bag, outcome: Outcome) -> tuple:
+    """(the outcome, the bag's account: dicycle_analysis.record_account): a balanced run whose
+    bag misses stamps of its period grid ends "record incomplete" (exit code 9); any other
+    verdict keeps its code and the line says what is missing too."""
+    if not bag or not outcome.plant or not os.path.exists(os.path.join(bag, "metadata.yaml")):
+        return outcome, None
+    from dicycle_analysis.bags import BagError, custom_data
+    from dicycle_analysis.record_account import account, incomplete_line
+
+    try:
+        recorded = custom_data(bag).get("recorded_stamps")
+    except BagError:
+        recorded = None
+    if not isinstance(recorded, dict):
+        return outcome, None
+    acc = account(
+        recorded["runs"],
+        recorded["period_s"],
+        outcome.plant["t_end_s"],
+        outcome.plant.get("mode", "lockstep") != "realtime",
+        answered=outcome.plant.get("verdict") != "stopped",  # a signal or the launcher ended it
+    )
+    line = incomplete_line(acc)
+    if not line:
+        return outcome, acc
+    if outcome.kind == "balanced":
+        return Outcome("record incomplete", f"{outcome.line}; {line}", outcome.plant), acc
+    return Outcome(outcome.kind, f"{outcome.line}; {line}", outcome.plant), acc
+
+
 def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
     duration = plant.get("duration", node_defaults(SPECS["plant"])["duration"]) if plant else 0.0
     print(
@@ -359,7 +389,9 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
         )
         logs = [c.log.name for c in stop.children]
     wall = time.monotonic() - start
+    outcome, record_account = account_of_recording(args.record, outcome)
     summary = run_summary(run_dir, outcome, nodes, wall, stop, args, argv)
+    summary["record_account"] = record_account
     write_json_atomic(os.path.join(run_dir, "summary.json"), summary)
     write_json_atomic(  # kept for older tools
         os.path.join(run_dir, "graph.json"),
@@ -380,6 +412,7 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
                 | {"plant": outcome.plant},
             )
             annotate(args.record, "live_parameter_changes", stop.live_changes)
+            annotate(args.record, "record_account", record_account)
         except (ImportError, ValueError, OSError) as err:
             print(f"[graph] could not add the verdict to the bag's metadata: {err}", flush=True)
     rate = (

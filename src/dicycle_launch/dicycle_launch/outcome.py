@@ -26,6 +26,7 @@ class Outcome:
         if self.plant is not None and self.kind not in (
             "node died",
             "node hung",
+            "record incomplete",
             "bad parameters",
             "stopped by signal",
         ):

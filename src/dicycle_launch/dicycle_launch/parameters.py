@@ -66,6 +66,40 @@ def check_parameters(doc: dict) -> None:
             params[name] = typed_value(f"{section}.{name}", value, known[name])
 
 
+def check_rider(doc: dict, names) -> None:
+    """Refuse, before t = 0, a rider requirement no node of the run can meet (a lockstep plant
+    that waits for a rider torque each period with no rider source declared) and a rider
+    profile whose input the plant would refuse (beyond plant.max_rider_torque): measured on
+    cf5c450, each stalled for 61.7 s and was blamed on 'no accepted wheel torque'."""
+    plant = {**node_defaults(SPECS["plant"]), **doc["plant"]["ros__parameters"]}
+    if plant["wait_for_rider"] and plant["mode"] == "lockstep":
+        if not str(plant["rider_sources"]).strip():
+            raise ValueError(
+                "plant.wait_for_rider is true but no rider source is declared "
+                "(plant.rider_sources is empty): no node of this run can send the rider torque "
+                "each period would wait for; add --with rider_profile, or declare your "
+                "publisher's source with -p plant.rider_sources:=NAME"
+            )
+    if "rider_profile" not in names:
+        return
+    from dicycle_controller.profiles import Profile, read_csv_table
+
+    v = {**node_defaults(SPECS["rider_profile"]), **doc["rider_profile"]["ros__parameters"]}
+    table = read_csv_table(v["csv_file"]) if v["profile"] == "csv" else ()  # ProfileError
+    profile = Profile(
+        v["profile"], v["amplitude"], v["frequency"], v["f0"], v["f1"], v["sweep_time"],
+        v["start"], table,
+    )  # fmt: skip
+    beyond = profile.first_beyond(plant["max_rider_torque"])
+    if beyond is not None:
+        what = f"rider_profile.csv_file {v['csv_file']}" if table else "rider_profile.amplitude"
+        raise ValueError(
+            f"{what}: a rider input of {beyond[1]:g} N·m (pedal {beyond[2]:g} N·m) at t = "
+            f"{beyond[0]:g} s is beyond plant.max_rider_torque {plant['max_rider_torque']:g} "
+            "N·m: the plant would refuse it (and, waiting for the rider, stall)"
+        )
+
+
 def typed_value(label: str, value, default):
     kind = type(default)
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
@@ -140,6 +174,7 @@ def effective_parameters(path: str, args, nodes) -> dict:
         duration = plant.get("duration", node_defaults(SPECS["plant"])["duration"])
         if duration <= 0.0:
             raise ValueError("plant.duration must be > 0 s for a graph run")
+        check_rider(doc, names)
     if "recorder" in names:
         doc["recorder"]["ros__parameters"].setdefault(
             "wait_topics", ",".join(topic for spec in nodes for topic in publishes(spec, doc))

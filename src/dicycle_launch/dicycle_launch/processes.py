@@ -22,6 +22,8 @@ from .specs import LOOP_NODES, NodeSpec
 STOP_GRACE = 5.0  # s: SIGINT, then SIGKILL, at a normal end
 FAULT_GRACE = 1.0  # s: the same after a fault (the run must end within 2 s of it)
 KILL_LOOK = 0.2  # s between SIGUSR1 (a node prints its stacks) and SIGKILL
+CATCH_UP_QUIET = 0.2  # s: a stopped recorder let run again has caught up when it writes no more
+CATCH_UP_MAX = 3.0  # s: ... or after this long
 
 
 def ros_args(spec: NodeSpec, params_file: str) -> list:
@@ -184,6 +186,19 @@ def start_nodes(
     return how
 
 
+def catch_up(recorder: Child, board: Board) -> None:
+    """Let a stopped recorder run again and take what the writers still hold for it, until its
+    count of writes rests for CATCH_UP_QUIET s (at most CATCH_UP_MAX s)."""
+    recorder.proc.send_signal(signal.SIGCONT)
+    deadline = time.monotonic() + CATCH_UP_MAX
+    count, since = board.read().get("recorder"), time.monotonic()
+    while time.monotonic() < deadline and time.monotonic() - since < CATCH_UP_QUIET:
+        time.sleep(0.02)
+        now = board.read().get("recorder")
+        if now != count:
+            count, since = now, time.monotonic()
+
+
 def audit_changes(tails, changes: list) -> None:
     """Append the live parameter changes the nodes' logs gained to `changes`, printing each."""
     for node, tail in tails:
@@ -242,6 +257,10 @@ def run_processes(
             )
         if dead is None and hung is None:
             time.sleep(0.02)
+    recorder = next((c for c in stop.children if c.spec.name == "recorder"), None)
+    if recorder is not None and recorder.proc.poll() is None:
+        if process_stopped(recorder.proc.pid):
+            catch_up(recorder, board)  # before the writers, and their histories, are gone
     fault = dead is not None or hung is not None
     stop.timeline["first_exit" if fault or plant is None else "plant_exited"] = time.monotonic()
     fault = fault or stop.signal is not None
