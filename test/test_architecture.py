@@ -75,6 +75,7 @@ PURE = {
         "messages",
     ),
     "dicycle_analysis": (
+        "record_account",
         "bags",
         "spectrum",
         "resonance",

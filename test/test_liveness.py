@@ -159,3 +159,29 @@ def test_a_stopped_node_ends_the_run_node_hung_within_2_s(tmp_path, name, mode, 
         assert {topic: entry["missing"] for topic, entry in account.items()} == dict.fromkeys(
             account, 0
         )
+
+
+def test_the_board_never_reads_a_counter_backwards_while_its_node_writes(tmp_path):
+    """A counter read while its node updates it is whole: with struct.pack_into (byte by byte)
+    the launcher read 1066 backward values in 495,000 reads, and called a live rider IMU hung."""
+    from dicycle_common import progress
+
+    board = progress.Board(tmp_path / "progress.bin", ["plant", "rider_imu"])
+    child = os.fork()
+    if child == 0:  # the node: counts as fast as it can
+        try:
+            os.environ[progress.ENV] = board.env_for("rider_imu")
+            progress._counter = None
+            counter = progress.counter()
+            for _ in range(400_000):
+                counter.tick()
+        finally:
+            os._exit(0)
+    last = backwards = reads = 0
+    while os.waitpid(child, os.WNOHANG) == (0, 0):
+        value = board.read()["rider_imu"]
+        backwards += value < last
+        last, reads = max(last, value), reads + 1
+    assert board.read() == {"plant": 0, "rider_imu": 400_000}
+    assert reads > 1000 and backwards == 0
+    board.close()

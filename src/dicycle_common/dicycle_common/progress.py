@@ -7,13 +7,16 @@ Free of rclpy."""
 
 from __future__ import annotations
 
+import ctypes
 import mmap
 import os
-import struct
 
 ENV = "DICYCLE_PROGRESS"  # "<board file>:<slot>", set by the launcher for each node
 SLOTS = 32
-_SLOT = struct.Struct("<Q")
+# one aligned 8-byte store per update and one load per read: struct.pack_into wrote the bytes one
+# by one, and the launcher read 1066 torn (backward) values in 495,000 reads of a counting writer
+_BOARD = ctypes.c_uint64 * SLOTS
+_SIZE = ctypes.sizeof(_BOARD)
 
 
 class Board:
@@ -25,19 +28,21 @@ class Board:
         self.path = os.fspath(path)
         self.names = list(names)
         with open(self.path, "wb") as fh:
-            fh.write(bytes(SLOTS * _SLOT.size))
+            fh.write(bytes(_SIZE))
         with open(self.path, "r+b") as fh:
-            self._map = mmap.mmap(fh.fileno(), SLOTS * _SLOT.size)
+            self._map = mmap.mmap(fh.fileno(), _SIZE)
+        self._slots = _BOARD.from_buffer(self._map)
 
     def env_for(self, name: str) -> str:
         return f"{self.path}:{self.names.index(name)}"
 
     def read(self) -> dict:
         """{name: its counter now}."""
-        size = _SLOT.size
-        return {n: _SLOT.unpack_from(self._map, i * size)[0] for i, n in enumerate(self.names)}
+        slots = self._slots
+        return {name: slots[i] for i, name in enumerate(self.names)}
 
     def close(self) -> None:
+        del self._slots  # the map cannot close while a view of it lives
         self._map.close()
 
 
@@ -46,18 +51,22 @@ class _Counter:
 
     def __init__(self, spec: str):
         path, _, slot = spec.rpartition(":")
+        index = int(slot)
+        if not 0 <= index < SLOTS:
+            raise ValueError(f"progress slot {index} is not in [0, {SLOTS})")
         with open(path, "r+b") as fh:
-            self._map = mmap.mmap(fh.fileno(), SLOTS * _SLOT.size)
-        self._offset = int(slot) * _SLOT.size
+            self._map = mmap.mmap(fh.fileno(), _SIZE)
+        self._slots = _BOARD.from_buffer(self._map)
+        self._index = index
         self.count = 0
 
     def tick(self) -> None:
         self.count += 1
-        _SLOT.pack_into(self._map, self._offset, self.count)
+        self._slots[self._index] = self.count
 
     def mark(self, value: int) -> None:
         self.count = value
-        _SLOT.pack_into(self._map, self._offset, value)
+        self._slots[self._index] = value
 
 
 class _NoBoard:

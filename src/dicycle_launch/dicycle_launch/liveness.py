@@ -63,7 +63,7 @@ class Watch:
         period = counts.get("plant", 0)
         for name, count in counts.items():
             s = self.seen.setdefault(name, _Seen())
-            if count != s.count:
+            if count > s.count:  # counters only grow: anything else is no progress
                 s.count, s.since_wall, s.since_period = count, now, period
             s.stopped_since = (s.stopped_since or now) if stopped.get(name) else None
         for name, s in self.seen.items():
