@@ -185,3 +185,41 @@ def test_the_board_never_reads_a_counter_backwards_while_its_node_writes(tmp_pat
     assert board.read() == {"plant": 0, "rider_imu": 400_000}
     assert reads > 1000 and backwards == 0
     board.close()
+
+
+def test_a_plant_held_by_flow_control_is_not_hung_and_the_recorder_is_after_3_s():
+    watch = Watch(LOOP_NODES, 3.0, flow_window=500)
+    counts = dict.fromkeys(NODES, 0)
+    for k in range(1, 200):  # all run; the recorder's mark is its latest state + 1
+        counts = dict.fromkeys(NODES, k)
+        assert watch.observe(k * 0.01, counts, {}) is None
+    held = dict(dict.fromkeys(NODES, 700), recorder=199)  # 501 ahead: the plant waits
+    for step in range(299):  # 2.99 s of waiting: neither is hung yet
+        assert watch.observe(2.0 + step * 0.01, held, {}) is None
+    assert watch.observe(5.0, held, {}) == "recorder (the loop waited 3.0 s for it)"
+
+
+def test_a_recorder_stopped_2_5_s_holds_the_lockstep_loop_and_loses_nothing(tmp_path):
+    """Flow control (issue 41, point 4): the lockstep plant runs at most 500 periods ahead of the
+    recorder's /state writes. Without it (-p plant.flow_window:=0) the loop ran on, and the
+    recorder was called hung after 506 periods with nothing written."""
+    from ros_helpers import finish, graph_process, wait_for_rows
+
+    run = tmp_path / "run"
+    proc = graph_process(run, "--duration", "20", "--record", str(run / "bag"))
+    try:
+        wait_for_rows(proc, run, 150, timeout=120)
+        pid = json.loads((run / "pids.json").read_text())["recorder"]
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            time.sleep(2.5)  # the fault itself: a recorder that does not run for 2.5 s
+        finally:
+            os.kill(pid, signal.SIGCONT)
+        code, out = finish(proc, 120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert code == 0, out
+    account = json.loads((run / "summary.json").read_text())["record_account"]
+    assert len(account) >= 7
+    assert all(entry["missing"] == 0 and entry["expected"] == 2001 for entry in account.values())

@@ -57,15 +57,16 @@ def account(
 ) -> dict:
     """{topic: {"expected", "recorded", "missing", "missing_s": [[from, to], ...]}} for each
     topic of `recorded` ({topic: runs}, the recorder's metadata) that the mode judges. The
-    plant's last state at `t_end_s` was `answered` by the loop unless the run was stopped from
-    outside (a signal, a hung or dead node): then the loop's topics end one period before."""
+    plant's last state at `t_end_s` was published and `answered` by the loop unless the run
+    was stopped from outside (a signal, a hung or dead node): then the grid ends one period
+    before (measured: the last state of a Ctrl-C'd realtime run was not always out)."""
     period_ns = round(period_s * NS)
     last = round(t_end_s / period_s)
     out = {}
     for topic, runs in sorted(recorded.items()):
         if not lockstep and topic not in PLANT_TOPICS:
             continue
-        last_k = last if answered or topic in PLANT_TOPICS else last - 1
+        last_k = last if answered else last - 1
         count, gaps = missing_of(runs, last_k)
         out[topic] = {
             "expected": last_k + 1,

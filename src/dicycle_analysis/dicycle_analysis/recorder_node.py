@@ -28,7 +28,7 @@ from dicycle_common.output_gate import OutputGate, matched_writers
 from dicycle_common.progress import counter as progress_counter
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 
-from .bags import DICYCLE_TOPICS, PERIOD_TOPICS, BagError, BagWriter
+from .bags import DICYCLE_TOPICS, PERIOD_TOPICS, BagError, BagWriter, header_stamp_ns
 from .bags import message_class as get_message
 
 DRAIN = 0.3  # after a stop signal, close once nothing arrived for this long [s]
@@ -181,6 +181,16 @@ class RecorderNode(Node):
             f"every wait topic matched ({', '.join(self.wait_topics)}): recording /state"
         )
 
+    def _mark_state(self, raw: bytes) -> None:
+        """On the progress board: 1 + the latest period index of a /state written (a lost state
+        cannot hold the lockstep plant for ever, as a count of writes would)."""
+        if self.period_s is None:
+            self.progress.tick()
+            return
+        k = round(header_stamp_ns(raw) / (self.period_s * 1e9)) + 1
+        if k > self.progress.count:
+            self.progress.mark(k)
+
     def _flush(self):
         if not self.closed:
             self.bag.flush()
@@ -189,7 +199,8 @@ class RecorderNode(Node):
         def write(raw: bytes):
             if not self.closed:
                 self.bag.write(topic, raw)
-                self.progress.tick()
+                if topic == "/state":  # the plant's flow control and liveness watch read it
+                    self._mark_state(raw)
                 self.last_write = time.monotonic()
                 self.wrote = True
 

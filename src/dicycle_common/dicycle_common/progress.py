@@ -12,6 +12,8 @@ import mmap
 import os
 
 ENV = "DICYCLE_PROGRESS"  # "<board file>:<slot>", set by the launcher for each node
+NAMES_ENV = "DICYCLE_PROGRESS_NAMES"  # the board's nodes, slot by slot, comma-separated
+FLOW_WINDOW = 500  # periods a lockstep plant may run ahead of the recorder (half its history)
 SLOTS = 32
 # one aligned 8-byte store per update and one load per read: struct.pack_into wrote the bytes one
 # by one, and the launcher read 1066 torn (backward) values in 495,000 reads of a counting writer
@@ -70,11 +72,29 @@ class _Counter:
 
 
 class _NoBoard:
+    count = 0
+
     def tick(self) -> None:
         pass
 
     def mark(self, value: int) -> None:
         pass
+
+
+def peer(name: str):
+    """A function that reads node `name`'s counter on this process's board, or None (no board,
+    or no such node on it)."""
+    spec = os.environ.get(ENV, "")
+    names = os.environ.get(NAMES_ENV, "").split(",")
+    if not spec or name not in names:
+        return None
+    try:
+        with open(spec.rpartition(":")[0], "r+b") as fh:
+            view = mmap.mmap(fh.fileno(), _SIZE)
+    except (OSError, ValueError):
+        return None
+    slots, index = _BOARD.from_buffer(view), names.index(name)
+    return lambda: slots[index]
 
 
 _counter = None

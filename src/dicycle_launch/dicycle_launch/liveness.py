@@ -19,6 +19,11 @@ from dataclasses import dataclass, field
 
 STOPPED_LOOP = 0.5  # s: as the controller's stale-estimate watchdog
 STOPPED_OFF_LOOP = 3.0  # s
+# s: a stopped recorder a lockstep loop waits for (flow control). Within Fast DDS's lease
+# (config/dds/local.xml: 5 s) nothing is lost; beyond it the writers drop the silent participant's
+# readers and what they held for it (measured: a recorder stopped 10 s lost 2.11-7.11 s, 500
+# stamps of every topic, though the loop waited for it)
+STOPPED_RECORDER_HELD = 3.0
 HANG_PERIODS_LOOP = 50  # plant periods (0.5 s of simulated time at 100 Hz)
 HANG_PERIODS_OFF_LOOP = 500  # plant periods; half of the writers' 1000-message history
 REALTIME_PLANT_BOUND = 1.0  # s of wall time without a period, in realtime
@@ -57,10 +62,18 @@ class Watch:
 
     loop_nodes: tuple
     plant_wall_bound: float
+    flow_window: int = 0  # the plant waits for the recorder this many periods behind (lockstep)
     seen: dict = field(default_factory=dict)
+    held_since: float | None = None  # since when the plant waits for the recorder
 
     def observe(self, now: float, counts: dict, stopped: dict):
         period = counts.get("plant", 0)
+        held = bool(self.flow_window) and period + 1 - counts.get("recorder", period) > (
+            self.flow_window
+        )  # the plant waits for the recorder: its stop is the recorder's, not its own
+        self.held_since = (self.held_since or now) if held else None
+        if held and now - self.held_since >= STOPPED_RECORDER_HELD:
+            return f"recorder (the loop waited {now - self.held_since:.1f} s for it)"
         for name, count in counts.items():
             s = self.seen.setdefault(name, _Seen())
             if count > s.count:  # counters only grow: anything else is no progress
@@ -70,15 +83,21 @@ class Watch:
             loop = name in self.loop_nodes
             if s.stopped_since is not None:
                 limit = STOPPED_LOOP if loop else STOPPED_OFF_LOOP
+                if name == "recorder" and self.flow_window:
+                    limit = STOPPED_RECORDER_HELD
                 if now - s.stopped_since >= limit:
                     quiet = now - (s.since_wall if s.since_wall is not None else s.stopped_since)
                     return f"{name} (stopped, no output for {quiet:.1f} s)"
             if s.since_wall is None:
                 continue  # no output yet: start-up
             if name == "plant":
-                if now - s.since_wall >= self.plant_wall_bound:
+                if held:
+                    s.since_wall = now  # its clock runs from the recorder's catching up
+                elif now - s.since_wall >= self.plant_wall_bound:
                     return f"plant (no period for {now - s.since_wall:.1f} s)"
                 continue
+            if name == "recorder" and self.flow_window:
+                continue  # the plant waits for it (flow control): judged by the wait above
             periods = HANG_PERIODS_LOOP if loop else HANG_PERIODS_OFF_LOOP
             if period - s.since_period >= periods:
                 return (

@@ -10,6 +10,8 @@ import secrets
 
 import yaml
 
+from dicycle_common.progress import FLOW_WINDOW
+
 from .specs import SPECS, NodeSpec, node_defaults
 
 
@@ -179,6 +181,10 @@ def effective_parameters(path: str, args, nodes) -> dict:
         doc["recorder"]["ros__parameters"].setdefault(
             "wait_topics", ",".join(topic for spec in nodes for topic in publishes(spec, doc))
         )
+        recorded = doc["recorder"]["ros__parameters"].get("topics", "")
+        if "plant" in names and (not recorded.strip() or "/state" in recorded.split(",")):
+            # lockstep: the loop waits for a recorder that falls behind (dicycle_common.progress)
+            plant.setdefault("flow_window", FLOW_WINDOW)
     for spec in nodes:
         if spec.outputs:
             doc[spec.name]["ros__parameters"].setdefault(

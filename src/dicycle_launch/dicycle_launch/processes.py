@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from dicycle_common.atomic import write_json_atomic
 from dicycle_common.audit import LogTail, describe, parse_change
 from dicycle_common.progress import ENV as PROGRESS_ENV
+from dicycle_common.progress import NAMES_ENV as PROGRESS_NAMES_ENV
 from dicycle_common.progress import Board
 
 from .liveness import Watch, plant_bound, process_stopped
@@ -164,6 +165,7 @@ def start_nodes(
         node_env = node_environment(env)
         if board is not None:
             node_env[PROGRESS_ENV] = board.env_for(spec.name)
+            node_env[PROGRESS_NAMES_ENV] = ",".join(board.names)
         if priority and spec.name in LOOP_NODES:
             node_env[PRIORITY_ENV] = str(priority)
         log = open(os.path.join(run_dir, f"{spec.name}.log"), "w", encoding="utf-8")
@@ -187,14 +189,19 @@ def start_nodes(
 
 
 def catch_up(recorder: Child, board: Board) -> None:
-    """Let a stopped recorder run again and take what the writers still hold for it, until its
-    count of writes rests for CATCH_UP_QUIET s (at most CATCH_UP_MAX s)."""
+    """Let a stopped recorder run again and take what the writers still hold for it: until it
+    has written the state the plant had published when it was woken (its mark on the board is
+    the latest state's period + 1), or its writes rest CATCH_UP_QUIET s, at most CATCH_UP_MAX s."""
+    counts = board.read()
+    target = counts.get("plant", 0) + 1
     recorder.proc.send_signal(signal.SIGCONT)
     deadline = time.monotonic() + CATCH_UP_MAX
-    count, since = board.read().get("recorder"), time.monotonic()
+    count, since = counts.get("recorder"), time.monotonic()
     while time.monotonic() < deadline and time.monotonic() - since < CATCH_UP_QUIET:
         time.sleep(0.02)
         now = board.read().get("recorder")
+        if now >= target:
+            return
         if now != count:
             count, since = now, time.monotonic()
 
@@ -230,11 +237,11 @@ def run_processes(
     except OSError:  # a log or pids.json could not be written: no node may run on
         stop_children(stop.children, FAULT_GRACE)
         raise
+    mode = plant_params.get("mode", "lockstep")
     watch = Watch(
         LOOP_NODES,
-        plant_bound(
-            plant_params.get("mode", "lockstep"), float(plant_params.get("stall_timeout", 2.0))
-        ),
+        plant_bound(mode, float(plant_params.get("stall_timeout", 2.0))),
+        int(plant_params.get("flow_window", 0)) if mode == "lockstep" else 0,
     )
     plant = next((c for c in stop.children if c.spec.name == "plant"), None)
     tails = [(c.spec.name, LogTail(c.log.name)) for c in stop.children]

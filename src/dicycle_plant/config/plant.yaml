@@ -47,6 +47,7 @@
     rider_set_point_time: 0.0    # braced rider: time constant of the voluntary set-point [s]
     rider_stop_set_point_time: 0.0  # braced rider: the same for the rapid stop's lean-back [s]
     external_rider: add          # an external rider_torque "add"s to the built-in rider or "replace"s it
+    flow_window: 0               # lockstep: at most this many periods ahead of the recorder's /state writes, 0 = off (graph.py: 500 with --record) [periods]
     wait_for_rider: false        # lockstep: also wait for the rider_torque stamped t_k of each period
     rider_sources: ""            # RiderTorque sources accepted (fnmatch patterns, comma-separated), "" = none
     command_token: 0             # WheelTorque.token obeyed; scripts/graph.py draws a random one per run [-]

@@ -141,6 +141,14 @@ PARAMETERS = {
         None,
         None,
     ),
+    "flow_window": (
+        int,
+        "periods",
+        "lockstep: never run more than this many periods ahead of the recorder's /state writes "
+        "(the writers keep 1000 messages; 0 = no flow control, graph.py sets it with --record)",
+        0,
+        1000,
+    ),
     "wait_for_rider": (
         bool,
         "",
@@ -253,6 +261,7 @@ class PlantConfig:
     rider_set_point_time: float
     rider_stop_set_point_time: float
     external_rider: str
+    flow_window: int
     wait_for_rider: bool
     rider_sources: str
     command_token: int

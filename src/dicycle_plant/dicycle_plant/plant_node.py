@@ -27,6 +27,7 @@ from dicycle_common.log_throttle import LogThrottle
 from dicycle_common.node_main import node_main
 from dicycle_common.output_gate import OutputGate, parse_wait_readers
 from dicycle_common.progress import counter as progress_counter
+from dicycle_common.progress import peer as progress_peer
 from dicycle_common.qos import reliable_input, reliable_output
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from dicycle_common.summary import StateCsvWriter
@@ -113,6 +114,13 @@ class PlantNode(Node):
         self._start_timer = self.create_timer(0.01, self._start_when_matched)
         self.create_timer(self.cfg.resend_period, self._resend_if_waiting)
         self.create_timer(0.05, self._check_stall)
+        # lockstep flow control: the recorder's /state writes, read off the run's progress board
+        self.recorder_states = (
+            progress_peer("recorder") if self.lockstep and self.cfg.flow_window else None
+        )
+        self._flow_hold = False  # a period waits for the recorder
+        if self.recorder_states is not None:
+            self.create_timer(0.005, self._retry_held)
         self._tick_timer = None  # realtime: created once the loop answered t = 0
         self.create_timer(1.0, self._publish_diagnostics)
         self.timeline = {"imported": IMPORTED, "built": time.monotonic()}  # wall [monotonic s]
@@ -211,9 +219,21 @@ class PlantNode(Node):
             return
         if self.cfg.wait_for_rider and self.loop.rider_stamp_ns != self.loop.stamp_ns:
             return
+        if (
+            self.recorder_states is not None
+            and self.loop.k + 1 - self.recorder_states() > self.cfg.flow_window
+        ):  # the next state would leave the recorder more than the writers' history behind
+            self._flow_hold = True
+            self._state_since = time.monotonic()  # waiting for the recorder is no stall
+            return
+        self._flow_hold = False
         torque, self._pending_wheel = self._pending_wheel, None
         self.loop_ready = True
         self._advance(torque)
+
+    def _retry_held(self):
+        if self._flow_hold:
+            self._try_advance()
 
     # ---- stepping -------------------------------------------------------------------------
     def _advance(self, torque: float, segments=None):
@@ -340,6 +360,8 @@ class PlantNode(Node):
         """Lockstep, and realtime until the loop answered t = 0: re-send the waiting state, so a
         sample lost on the way round (or a late joiner) cannot stall the run."""
         if not self.started or self.done or (self.loop_ready and not self.lockstep):
+            return
+        if self._flow_hold:  # answered: the period only waits for the recorder
             return
         if time.monotonic() - self._last_publish_wall >= self.cfg.resend_period:
             self._publish_state()
