@@ -18,8 +18,12 @@ import pytest
 
 from dicycle_analysis.bags import DICYCLE_TOPICS, dicycle_typestore
 from dicycle_foxglove.client_input import (
+    BURST,
+    MAX_LABEL,
+    MAX_MESSAGE_BYTES,
     RIDER_TORQUE,
     TWIST,
+    ClientBudget,
     ClientChannel,
     ClientInputError,
     accept_channel,
@@ -111,6 +115,27 @@ def test_unreadable_client_messages_say_why(schema, data, why):
         decode(ClientChannel("/rider_torque", "json", schema), data, STORE)
 
 
+def test_a_clients_budget_bounds_its_message_size_and_rate():
+    budget = ClientBudget(rate_hz=100.0, burst=BURST)
+    assert "more than 4096" in budget.admit(1, MAX_MESSAGE_BYTES + 1, 0.0)
+    assert budget.admit(1, MAX_MESSAGE_BYTES, 0.0) is None
+    took = sum(budget.admit(1, 80, 0.0) is None for _ in range(100))  # a burst at one instant
+    assert took == BURST - 1  # the burst, less the message above
+    assert "more than 100 messages per second" in budget.admit(1, 80, 0.0)
+    assert budget.admit(2, 80, 0.0) is None  # another client has its own budget
+    assert budget.admit(1, 80, 0.011) is None  # 11 ms later: one more token
+    # sustained 1000 Hz for 2 s: about 100 a second get through, plus the burst
+    took = sum(budget.admit(3, 80, k / 1000) is None for k in range(2000))
+    assert BURST + 195 <= took <= BURST + 201
+
+
+def test_a_label_longer_than_the_bound_is_refused():
+    channel = ClientChannel("/rider_torque", "json", RIDER_TORQUE)
+    decode(channel, json.dumps({"label": "x" * MAX_LABEL}).encode(), STORE)
+    with pytest.raises(ClientInputError, match="more than 64"):
+        decode(channel, json.dumps({"label": "x" * (MAX_LABEL + 1)}).encode(), STORE)
+
+
 def test_truncated_cdr_is_refused():
     raw = cdr(RIDER_TORQUE, torque=7.0, pedal_torque=0.5, source="x", label="cdr")
     with pytest.raises(ClientInputError, match="not CDR"):
@@ -179,6 +204,12 @@ async def session(url: str, push: float, deadline: float) -> dict:
                 }
             )
         )
+        # beyond the client's budget (issue 41, point 6): a 4 MB message, then a burst of 200
+        big = json.dumps({"torque": push, "label": "x" * 4_000_000}).encode()
+        await ws.send(b"\x01" + struct.pack("<I", 1) + big)
+        small = b"\x01" + struct.pack("<I", 1) + json.dumps({"torque": push}).encode()
+        for _ in range(200):
+            await ws.send(small)
         last_push = 0.0
         while time.monotonic() < deadline:
             if time.monotonic() - last_push > 0.05:  # 20 Hz, as a Teleop panel would
@@ -291,6 +322,10 @@ def test_a_websocket_client_watches_the_graph_and_pushes_the_rider(tmp_path):
         "only the controller commands the wheels" in s["message"] for s in out["statuses"]
     ), out["statuses"]
     assert all(s[3] != 99.0 for s in states)
+    # the message and the rate beyond the budget were refused, visibly, and never reached the plant
+    said = [s["message"] for s in out["statuses"]]
+    assert any("message of 4000" in m and "bytes, more than 4096" in m for m in said), said
+    assert any("more than 100 messages per second" in m for m in said), said
     log = (run_dir / "foxglove.log").read_text()
     assert "rider torques published" in log and "clients may publish on /rider_torque" in log
     assert "Foxglove: connect to ws://127.0.0.1:0" in graph_out

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 
 import foxglove
 from foxglove import Channel, Schema
@@ -33,7 +34,7 @@ from dicycle_common.node_main import node_main
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 from dicycle_msgs.msg import RiderTorque
 
-from .client_input import ClientInputError, accept_channel, decode
+from .client_input import ClientBudget, ClientInputError, accept_channel, decode
 
 RIDER_TOPIC = "rider_torque"
 PARAMETERS = {
@@ -69,6 +70,7 @@ class _Listener(ServerListener):
     def __init__(self, node: "FoxgloveBridgeNode"):
         self.node = node
         self.channels = {}  # (client id, client channel id) -> client_input.ClientChannel
+        self.budget = ClientBudget()  # size and rate bounds of each client's messages
         self.lock = threading.Lock()
 
     def on_client_advertise(self, client, channel) -> None:
@@ -93,8 +95,12 @@ class _Listener(ServerListener):
     def on_message_data(self, client, client_channel_id: int, data: bytes) -> None:
         with self.lock:
             channel = self.channels.get((client.id, client_channel_id))
+            over = self.budget.admit(client.id, len(data), time.monotonic())
         if channel is None:
             return  # a refused channel: the client was told when it advertised
+        if over is not None:
+            self.node.refuse(client, f"{channel.topic}: {over}")
+            return
         try:
             rider = decode(channel, data, self.node.typestore)
         except ClientInputError as err:
@@ -107,6 +113,7 @@ class FoxgloveBridgeNode(Node):
     def __init__(self, **kwargs):
         super().__init__("foxglove", **kwargs)
         self._warn_refused = LogThrottle(1.0)
+        self._status_refused = {}  # reason's kind -> LogThrottle: a flood gets 5 statuses a s
         v = declare_from_table(
             self, PARAMETERS, package_defaults("dicycle_foxglove", "foxglove.yaml")
         )
@@ -177,6 +184,10 @@ class FoxgloveBridgeNode(Node):
         self.refused += 1
         if self._warn_refused.due():
             self.get_logger().warn(f"client {client.id}: {reason}")
+        kind = reason.split(":", 1)[-1][:24]
+        throttle = self._status_refused.setdefault(kind, LogThrottle(0.2))
+        if not throttle.due():
+            return
         try:
             if self.server is not None:
                 self.server.publish_status(reason, StatusLevel.Warning)

@@ -10,13 +10,22 @@ or stand in for another node. Two schemas, JSON or CDR encoded:
   [N·m], the rest is ignored.
 
 The range check (``max_rider_torque``) and the finiteness check stay with the plant, which
-applies them to every rider source; here a message is refused only when it cannot be read.
+applies them to every rider source; here a message is refused when it cannot be read, or when
+it is beyond the client's budget (ClientBudget): larger than MAX_MESSAGE_BYTES, a label longer
+than MAX_LABEL characters, or faster than MAX_RATE_HZ. Measured before the budget: a client
+sending 4 MB messages at 15 Hz made 346 of 2000 periods late (max 176 ms), and the bag grew to
+617 MB with the labels.
 """
 
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+
+MAX_MESSAGE_BYTES = 4096  # a RiderTorque in JSON is about 80 bytes, a Twist about 120
+MAX_LABEL = 64  # characters of RiderTorque.label
+MAX_RATE_HZ = 100.0  # a client's messages per second, sustained (the plant's period rate)
+BURST = 20  # messages a client may send at once above the rate
 
 RIDER_TORQUE = "dicycle_msgs/msg/RiderTorque"
 TWIST = "geometry_msgs/msg/Twist"
@@ -40,6 +49,30 @@ class RiderInput:
     torque: float  # tau_human [N·m]
     pedal_torque: float  # [N·m]
     label: str
+
+
+class ClientBudget:
+    """Each client's messages against the bounds: a token bucket of BURST messages refilled at
+    MAX_RATE_HZ, and MAX_MESSAGE_BYTES a message. admit() says why a message is refused, or
+    None."""
+
+    def __init__(self, rate_hz: float = MAX_RATE_HZ, burst: int = BURST):
+        self.rate_hz, self.burst = rate_hz, burst
+        self.tokens = {}  # client id -> (tokens, time of the last refill [s])
+
+    def admit(self, client_id: int, size: int, now: float):
+        if size > MAX_MESSAGE_BYTES:
+            return f"message of {size} bytes, more than {MAX_MESSAGE_BYTES}: refused unread"
+        tokens, then = self.tokens.get(client_id, (float(self.burst), now))
+        tokens = min(float(self.burst), tokens + (now - then) * self.rate_hz)
+        if tokens < 1.0:
+            self.tokens[client_id] = (tokens, now)
+            return f"more than {self.rate_hz:g} messages per second: refused"
+        self.tokens[client_id] = (tokens - 1.0, now)
+        return None
+
+    def forget(self, client_id: int) -> None:
+        self.tokens.pop(client_id, None)
 
 
 def absolute(topic: str) -> str:
@@ -92,6 +125,7 @@ def decode(channel: ClientChannel, data: bytes, typestore) -> RiderInput:
         label = doc.get("label", "")
         if not isinstance(label, str):
             raise ClientInputError(f"RiderTorque.label must be a string, got {label!r}")
+        check_label(label)
         return RiderInput(
             _number(doc.get("torque", 0.0), "RiderTorque.torque"),
             _number(doc.get("pedal_torque", 0.0), "RiderTorque.pedal_torque"),
@@ -105,4 +139,12 @@ def decode(channel: ClientChannel, data: bytes, typestore) -> RiderInput:
         ) from err
     if channel.schema_name == TWIST:
         return RiderInput(float(msg.linear.x), 0.0, "teleop")
+    check_label(str(msg.label))
     return RiderInput(float(msg.torque), float(msg.pedal_torque), str(msg.label))
+
+
+def check_label(label: str) -> None:
+    if len(label) > MAX_LABEL:
+        raise ClientInputError(
+            f"RiderTorque.label of {len(label)} characters, more than {MAX_LABEL}"
+        )
