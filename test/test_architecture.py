@@ -18,6 +18,7 @@ PURE = {
     "dicycle_common": (
         "atomic",
         "audit",
+        "auth",
         "progress",
         "errors",
         "exit_codes",

@@ -12,6 +12,8 @@ import textwrap
 
 import pytest
 
+from dicycle_common.auth import new_key_file
+
 from conftest import ROOT
 
 GRAPH = os.path.join(ROOT, "scripts", "graph.py")
@@ -101,6 +103,8 @@ def test_by_default_nothing_crosses_between_the_namespaces(namespaces, tmp_path)
                 "5",
                 "--token",
                 TOKEN,
+                "--loop-key",
+                new_key_file(tmp_path / "loop.key"),
                 "--without",
                 "frame_imu",
                 "--without",
@@ -147,7 +151,9 @@ def test_by_default_nothing_crosses_between_the_namespaces(namespaces, tmp_path)
 def test_with_network_open_the_plant_and_the_other_nodes_balance_across_hosts(
     namespaces, tmp_path
 ):
-    common = ["--network", "open", "--token", TOKEN]
+    # the same secret on both launchers: each side's loop messages carry codes the other accepts
+    key = new_key_file(tmp_path / "loop.key")
+    common = ["--network", "open", "--token", TOKEN, "--loop-key", key]
     with open(tmp_path / "b.out", "w") as log_b, open(tmp_path / "a.out", "w") as log_a:
         others = in_ns(
             namespaces["b"],

@@ -291,8 +291,10 @@ def test_a_foreign_300_nm_publisher_changes_nothing_in_realtime_and_is_counted(t
     ((code, out), node), tmp_path = realtime_attempts(run, tmp_path)
     assert code == 0, out
     assert node.sent > 100
-    rejected = summary(tmp_path)["plant"]["wheel_commands"]["rejected"]
-    assert rejected["foreign"] > 100
+    # refused at the wire, before the token is looked at: it carries no code of the run
+    refused = summary(tmp_path)["refused_messages"]["plant"]["/wheel_torque"]
+    assert refused["unsigned"] > 100 and "[graph] refused (no valid code of this run): plant: " \
+        "/wheel_torque" in out  # fmt: skip
     assert max(abs(x["wheel_torque"]) for x in rows(tmp_path)) < 150.0
 
 
@@ -319,7 +321,8 @@ def test_a_foreign_nan_at_the_current_stamp_loses_to_the_controller_in_lockstep(
         node.destroy_node()
     assert code == 0, out
     assert rows(tmp_path / "attacked") == rows(tmp_path / "clean")  # bit-identical
-    assert summary(tmp_path / "attacked")["plant"]["wheel_commands"]["rejected"]["foreign"] >= 300
+    refused = summary(tmp_path / "attacked")["refused_messages"]["plant"]["/wheel_torque"]
+    assert refused["unsigned"] >= 300
 
 
 def test_the_lockstep_plant_stops_safely_when_its_commander_goes_silent(tmp_path):

@@ -17,15 +17,18 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections import deque
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from dicycle_common.auth import SIGNED_TOPICS, loop_auth, strip
 from dicycle_common.errors import ParameterError
 from dicycle_common.node_main import node_main
 from dicycle_common.output_gate import OutputGate, matched_writers
 from dicycle_common.progress import counter as progress_counter
+from dicycle_common.qos import OUTPUT_DEPTH
 from dicycle_common.ros_params import declare_from_table, package_defaults, refuse_live_changes
 
 from .bags import DICYCLE_TOPICS, PERIOD_TOPICS, BagError, BagWriter, header_stamp_ns
@@ -90,6 +93,9 @@ class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__("recorder", **kwargs)
         self.progress = progress_counter()
+        self.auth = loop_auth()
+        self.state_stamps, self._state_order = set(), deque()  # of the run's states [ns]
+        self._early_clocks, self._write_clock = {}, None  # /clock before its state, by stamp
         v = declare_from_table(
             self, PARAMETERS, package_defaults("dicycle_analysis", "recorder.yaml")
         )
@@ -181,13 +187,36 @@ class RecorderNode(Node):
             f"every wait topic matched ({', '.join(self.wait_topics)}): recording /state"
         )
 
+    def _clock_of_the_run(self, raw: bytes, write):
+        """A /clock at the stamp of a state of this run it recorded (one that comes before its
+        state waits for it: after a stop, as many as the writers hold), else None; a foreign
+        /clock of 1e6 s made a bag claim 1,000,036 s. What never meets its state is refused
+        and counted."""
+        stamp = header_stamp_ns(raw)
+        if stamp in self.state_stamps:
+            return raw
+        self._early_clocks[stamp] = raw
+        if len(self._early_clocks) > OUTPUT_DEPTH:  # a woken recorder takes a whole history
+            self._early_clocks.pop(next(iter(self._early_clocks)))
+            self.auth.refuse("/clock", "no state of the run at its stamp")
+        self._write_clock = write
+        return None
+
     def _mark_state(self, raw: bytes) -> None:
         """On the progress board: 1 + the latest period index of a /state written (a lost state
         cannot hold the lockstep plant for ever, as a count of writes would)."""
+        stamp = header_stamp_ns(raw)
+        self.state_stamps.add(stamp)
+        early = self._early_clocks.pop(stamp, None)
+        if early is not None:
+            self._write_clock(early)
+        self._state_order.append(stamp)
+        if len(self._state_order) > 5000:  # a /clock follows its state at once
+            self.state_stamps.discard(self._state_order.popleft())
         if self.period_s is None:
             self.progress.tick()
             return
-        k = round(header_stamp_ns(raw) / (self.period_s * 1e9)) + 1
+        k = round(stamp / (self.period_s * 1e9)) + 1
         if k > self.progress.count:
             self.progress.mark(k)
 
@@ -196,8 +225,14 @@ class RecorderNode(Node):
             self.bag.flush()
 
     def _writer_for(self, topic):
+        signed = topic in SIGNED_TOPICS
+
         def write(raw: bytes):
-            if not self.closed:
+            # the run's own messages only, without their code (dicycle_common.auth)
+            raw = self.auth.check(topic, raw) if signed else strip(raw)
+            if raw is not None and topic == "/clock" and self.auth.enabled:
+                raw = self._clock_of_the_run(raw, write)
+            if raw is not None and not self.closed:
                 self.bag.write(topic, raw)
                 if topic == "/state":  # the plant's flow control and liveness watch read it
                     self._mark_state(raw)
@@ -218,6 +253,9 @@ class RecorderNode(Node):
 
     def close(self):
         if not self.closed:
+            for _ in self._early_clocks:  # never met a state of the run
+                self.auth.refuse("/clock", "no state of the run at its stamp")
+            self._early_clocks.clear()
             self.closed = True
             if self.period_s:  # which stamps of the grid each period topic holds
                 period_ns = round(self.period_s * 1e9)

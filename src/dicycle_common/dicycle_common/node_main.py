@@ -24,6 +24,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
+from .auth import loop_auth
 from .executors import spin
 from .realtime import PriorityError, from_environment
 from .stop_watch import STOP_LIMIT, StopWatch
@@ -104,6 +105,9 @@ def run_node(
             if node is not None and close is not None:
                 phase("close")
                 close(node)
+            report = loop_auth().report_line() if node is not None else ""
+            if report:  # what this node refused, for the launcher's account (auth.parse_report)
+                print(f"{name}: {report}", file=sys.stderr, flush=True)
         finally:
             if watch is not None:
                 watch.teardown(code)

@@ -13,15 +13,21 @@ a foreign node) sees standard CDR.
 from __future__ import annotations
 
 from . import cdr
+from .auth import loop_auth, strip
 from .log_throttle import LogThrottle
 
 
-def subscribe_cdr(node, msg_type, topic: str, callback, qos):
-    """node.create_subscription for msg_type that hands callback the decoded light message; bytes
-    that do not decode as msg_type are dropped with a warning (at most one a second)."""
+def subscribe_cdr(node, msg_type, topic: str, callback, qos, signed: bool = True):
+    """node.create_subscription for msg_type that hands callback the decoded light message; a
+    message without the run's code is refused and counted (dicycle_common.auth), bytes that do
+    not decode as msg_type are dropped with a warning (at most one a second)."""
     decode, logger, warn = cdr.decoder(msg_type).decode, node.get_logger(), LogThrottle(1.0)
+    auth, name = loop_auth(), []
 
     def on_bytes(data: bytes):
+        data = auth.check(name[0], data) if signed else strip(data)
+        if data is None:
+            return
         try:
             msg = decode(data)
         except cdr.CdrError as err:
@@ -32,11 +38,16 @@ def subscribe_cdr(node, msg_type, topic: str, callback, qos):
             return
         callback(msg)
 
-    return node.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
+    sub = node.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
+    name.append(sub.topic_name)  # the resolved name the code covers
+    return sub
 
 
-def publish_cdr(publisher, msg) -> bytes:
-    """Publish a (light) message as its CDR bytes; the bytes, for a re-send."""
+def publish_cdr(publisher, msg, signed: bool = True) -> bytes:
+    """Publish a (light) message as its CDR bytes with the run's code (unless `signed` is
+    False: /clock, a bounded type); the bytes, for a re-send."""
     data = cdr.serialize(msg)
+    if signed:
+        data = loop_auth().sign(publisher.topic_name, data)
     publisher.publish(data)
     return data

@@ -236,8 +236,8 @@ class ControllerNode(Node):
             return
         if self.clock_sub is None and self._stale():
             # the lockstep plant re-sends its waiting state and clock every resend_period
-            self.clock_sub = self.create_subscription(
-                Clock, "/clock", self._on_clock, self.reliable
+            self.clock_sub = subscribe_cdr(
+                self, Clock, "/clock", self._on_clock, self.reliable, signed=False
             )
             self._wait_for_encoder()
         if self.core.supervisor.state in BALANCED and self._stale() and self._plant_gone():

@@ -20,6 +20,7 @@ import sys
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
+from dicycle_common.auth import loop_auth
 from dicycle_common.cdr import CdrError, decoder, header_stamp, light_types, serialize
 from dicycle_common.executors import set_polled
 from dicycle_common.log_throttle import LogThrottle
@@ -42,6 +43,7 @@ class ImuNode(Node):
     def __init__(self, **kwargs):
         super().__init__("imu", **kwargs)
         self.progress = progress_counter()
+        self.auth = loop_auth()
         self._warn_cdr, self._warn_sensor = LogThrottle(1.0), LogThrottle(1.0)
         table = {**SENSOR_PARAMETERS, **IMU_PARAMETERS}
         values = declare_from_table(self, table, node_defaults("sensors.yaml", "imu.yaml"))
@@ -89,7 +91,10 @@ class ImuNode(Node):
 
     def _on_state(self, data: bytes):
         """A state's CDR bytes: kept for sampling; sampled now, and published, if a reader
-        waits."""
+        waits. A state without the run's code is refused (counted: dicycle_common.auth)."""
+        data = self.auth.check(self.state_sub.topic_name, data)
+        if data is None:
+            return
         stamp = header_stamp(data)
         if stamp is None:
             self._sample(data)  # says why the bytes are no PlantState
@@ -129,9 +134,13 @@ class ImuNode(Node):
         first wants them."""
         if self._last_msgs is None:
             stamp, accel, gyro, angle, speed = self._last_sample
+            sign = self.auth.sign
             self._last_msgs = (
-                serialize(self.build_imu(stamp, accel, gyro)),
-                serialize(encoder_message(stamp, angle, speed, self.types))
+                sign(self.pub.topic_name, serialize(self.build_imu(stamp, accel, gyro))),
+                sign(
+                    self.enc_pub.topic_name,
+                    serialize(encoder_message(stamp, angle, speed, self.types)),
+                )
                 if self.enc_pub is not None
                 else None,
             )

@@ -28,6 +28,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from dicycle_analysis.bags import DICYCLE_TOPICS, dicycle_typestore, message_class
 from dicycle_analysis.msgdefs import message_definition
+from dicycle_common.auth import strip
 from dicycle_common.errors import ParameterError
 from dicycle_common.log_throttle import LogThrottle
 from dicycle_common.node_main import node_main
@@ -158,7 +159,11 @@ class FoxgloveBridgeNode(Node):
             self.channels[topic] = channel
             # relative names: the topics of this node's namespace, as recorded from the root one
             self.create_subscription(
-                message_class(msgtype), topic.lstrip("/"), channel.log, qos, raw=True
+                message_class(msgtype),
+                topic.lstrip("/"),
+                lambda data, log=channel.log: log(strip(data)),  # a viewer reads plain CDR
+                qos,
+                raw=True,
             )
         if v["port_file"]:
             with open(v["port_file"], "w", encoding="utf-8") as fh:

@@ -38,11 +38,21 @@ import yaml
 
 from dicycle_common.atomic import write_json_atomic, write_text_atomic
 from dicycle_common.audit import describe, parse_change
+from dicycle_common.auth import ENV as AUTH_ENV
+from dicycle_common.auth import AuthError, new_key_file, read_key
 from dicycle_common.exit_codes import EXIT_CODES
 
 from .in_process import run_batch, run_single_process
 from .network import MODES, network_env
-from .outcome import Outcome, code_version, priority_lines, run_label, run_summary
+from .outcome import (
+    Outcome,
+    code_version,
+    priority_lines,
+    refusal_lines,
+    refusals,
+    run_label,
+    run_summary,
+)
 from .outputs import OutputRefused, check_outputs, clear_run, unused_folder
 from .parameters import effective_parameters
 from .paths import ROOT, RUNS
@@ -118,6 +128,13 @@ def make_parser() -> argparse.ArgumentParser:
         help="the commander token (default: a random one per run); "
         "give the same one to every launcher of a graph split over hosts",
     )
+    parser.add_argument(
+        "--loop-key",
+        metavar="FILE",
+        help="the run's secret (32 bytes, mode 0600) that every loop message's code is made "
+        "with (default: a new one per run, <run>/loop.key); give the same file to every "
+        "launcher of a graph split over hosts",
+    )
     parser.add_argument("-p", action="append", default=[], metavar="NODE.NAME:=VALUE")
     parser.add_argument(
         "--no-live-tuning",
@@ -161,6 +178,13 @@ def main(argv=None) -> int:
     unknown = set(args.without) - {n.name for n in NODES}
     if unknown:
         parser.error(f"--without takes one of {[n.name for n in NODES]}")
+    if args.token is not None and args.token <= 0:
+        parser.error("--token must be a positive integer: 0 would turn the wheels' check off")
+    if args.without and not args.loop_key and args.engine == "graph":
+        parser.error(
+            "a graph split over hosts (--without) needs the same --loop-key FILE on every "
+            "launcher: without it no loop message of the other side would be accepted"
+        )
     if "plant" in args.without and args.network != "open":
         parser.error("--without plant is for a graph split over hosts: it needs --network open")
     if args.record:
@@ -232,6 +256,14 @@ def _prepare_and_run(args, argv, nodes, run_dir, env) -> int:
         if removed:
             print(f"[graph] --overwrite: removed {', '.join(removed)} from {run_dir}", flush=True)
     os.makedirs(run_dir, exist_ok=True)
+    if args.engine == "graph":  # the run's secret: every loop message carries its code
+        try:
+            env[AUTH_ENV] = args.loop_key or new_key_file(os.path.join(run_dir, "loop.key"))
+            if args.loop_key:
+                read_key(args.loop_key)
+        except AuthError as err:
+            print(f"[graph] verdict: bad parameters: --loop-key: {err} (exit code 2)", flush=True)
+            return 2
     try:
         doc = effective_parameters(args.params, args, nodes)
     except (OSError, ValueError, yaml.YAMLError) as err:
@@ -392,6 +424,10 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
     outcome, record_account = account_of_recording(args.record, outcome)
     summary = run_summary(run_dir, outcome, nodes, wall, stop, args, argv)
     summary["record_account"] = record_account
+    named_logs = [(None, logs[0])] if args.single_process else [
+        (c.spec.name, c.log.name) for c in stop.children
+    ]  # fmt: skip
+    summary["refused_messages"] = refusals(named_logs) if args.engine == "graph" else {}
     write_json_atomic(os.path.join(run_dir, "summary.json"), summary)
     write_json_atomic(  # kept for older tools
         os.path.join(run_dir, "graph.json"),
@@ -413,6 +449,7 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
             )
             annotate(args.record, "live_parameter_changes", stop.live_changes)
             annotate(args.record, "record_account", record_account)
+            annotate(args.record, "refused_messages", summary["refused_messages"])
         except (ImportError, ValueError, OSError) as err:
             print(f"[graph] could not add the verdict to the bag's metadata: {err}", flush=True)
     rate = (
@@ -440,6 +477,8 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
         print(f"[graph] {deadline_line(outcome.plant['deadlines'])}", flush=True)
     for note in (outcome.plant or {}).get("notes", []):
         print(f"[graph] note: {note}", flush=True)
+    for line in refusal_lines(summary["refused_messages"]):
+        print(f"[graph] refused (no valid code of this run): {line}", flush=True)
     for name, lines in summary["stop_problems"].items():
         for line in lines:
             print(f"[graph] warning: {name}: {line}", flush=True)

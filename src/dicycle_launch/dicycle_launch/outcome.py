@@ -165,6 +165,34 @@ def stop_problems(children) -> dict:
     return problems
 
 
+def refusals(named_logs) -> dict:
+    """{node: {topic: {reason: count}}} of the loop messages each node refused (its log's
+    dicycle_common.auth report line); `named_logs` is [(node, log path)]."""
+    from dicycle_common.auth import parse_report
+
+    out = {}
+    for node, path in named_logs:
+        try:
+            with open(path, encoding="utf-8", errors="replace") as fh:
+                for line in fh:
+                    report = parse_report(line)
+                    if report is not None:
+                        name = node or line.split(":", 1)[0].strip()
+                        out.setdefault(name, {}).update(report)
+        except OSError:
+            continue
+    return out
+
+
+def refusal_lines(refused: dict) -> list:
+    """'estimator: /imu/data_raw 12 unsigned', one line per node and topic."""
+    return [
+        f"{node}: {topic} " + ", ".join(f"{n} {reason}" for reason, n in sorted(reasons.items()))
+        for node, topics in sorted(refused.items())
+        for topic, reasons in sorted(topics.items())
+    ]
+
+
 def run_label(args, default: str = "graph") -> str:
     """A run folder's name after what the command line changed: 'rider=G_k3=30.0_bump' for
     -p plant.rider:=G -p controller.k3:=30.0 -p plant.terrain:=bump; `default` when nothing."""

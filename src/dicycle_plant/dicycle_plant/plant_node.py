@@ -384,7 +384,7 @@ class PlantNode(Node):
         if (
             self.clock_pub.get_subscription_count()
         ):  # as DDS would drop it without a matched reader
-            publish_cdr(self.clock_pub, self.types.Clock(clock=stamp))
+            publish_cdr(self.clock_pub, self.types.Clock(clock=stamp), signed=False)
         if self.loop.k == 1 and self._period_one_wall is None:
             self._period_one_wall = self._last_publish_wall
         self._final_state_wall = self._last_publish_wall
