@@ -1,25 +1,28 @@
-"""Authenticated loop messages: every message the loop's nodes exchange carries a code that
-only holders of the run's secret can compute, so a foreign publisher in the run's domain (a fake
+"""Authenticated loop messages: every message the loop's nodes exchange carries a code that only
+holders of the run's secret can compute, so a foreign publisher in the run's domain (a fake
 /tilt, a replayed bag, a copied wheel token) is refused and counted instead of acted on.
 
-The CDR bytes are first padded with zeros to a multiple of 4, as Fast DDS pads what it sends
-(a bare trailer after 315 bytes arrived one byte off); the code is HMAC-SHA256 over the topic's
-name and those bytes (the stamp is in them), cut to 16 bytes, and goes after them: MAGIC, then
-the code. A reader that strips it gets the very bytes the unsigned message arrived as. Readers that
-deserialize (rclpy, the CLI, the analysis node) ignore trailing bytes; the recorder and the
-Foxglove bridge strip it (rosbags refuses a CDR message with bytes after it). The secret is 32
-random bytes per run in <run>/loop.key (mode 0600), named to each node by DICYCLE_LOOP_KEY_FILE;
-it never goes on the bus. A node started without the variable (a replay of a vehicle's bag, a
-node of your own) neither signs nor checks. Free of rclpy.
+The CDR bytes are first padded with zeros to a multiple of 4, as Fast DDS pads what it sends (a
+bare trailer after 315 bytes arrived one byte off); the code is keyed BLAKE2b (RFC 7693's MAC
+mode) over the topic's name and those bytes (the stamp is in them), 16 bytes, and goes after
+them: MAGIC, then the code. BLAKE2b rather than HMAC-SHA256 for the cost: 1.25 against 3.3 us a
+300-byte message here, and a period signs or checks about 15. A reader that strips the code gets
+the very bytes the unsigned message arrived as. Readers that deserialize (rclpy, the CLI, the
+analysis node) ignore trailing bytes; the recorder and the Foxglove bridge strip it (rosbags
+refuses a CDR message with bytes after it). The secret is 32 random bytes per run in
+<run>/loop.key (mode 0600), named to each node by DICYCLE_LOOP_KEY_FILE; it never goes on the
+bus. A node started without the variable (a replay of a vehicle's bag, a node of your own)
+neither signs nor checks. Free of rclpy.
 
-Measured before (cf5c450): a fake /tilt felled the vehicle in 0.36 s, a fake /state in 0.65 s,
-a replayed bag in about 1 s, a copied token in 0.29 s. The PyPI Fast DDS (2.14.5) is built
-without DDS Security (its library holds no PKI-DH or AES-GCM-GMAC plugin and logs "security is
-disabled" for security tokens), so SROS2 cannot do this here.
+Measured before (cf5c450): a fake /tilt felled the vehicle in 0.36 s, a fake /state in 0.65 s, a
+replayed bag in about 1 s, a copied token in 0.29 s. The PyPI Fast DDS (2.14.5) is built without
+DDS Security (its library holds no PKI-DH or AES-GCM-GMAC plugin and logs "security is disabled"
+for security tokens), so SROS2 cannot do this here.
 """
 
 from __future__ import annotations
 
+import hashlib
 import hmac
 import json
 import os
@@ -97,7 +100,7 @@ class LoopAuth:
         return self.key is not None
 
     def code(self, topic: str, payload: bytes) -> bytes:
-        return hmac.digest(self.key, topic.encode() + payload, "sha256")[:TAG]
+        return hashlib.blake2b(topic.encode() + payload, key=self.key, digest_size=TAG).digest()
 
     def sign(self, topic: str, payload: bytes) -> bytes:
         if self.key is None:
@@ -144,11 +147,18 @@ _auth = None
 
 
 def loop_auth() -> LoopAuth:
-    """This process's LoopAuth, from DICYCLE_LOOP_KEY_FILE (none: nothing signed or checked);
-    AuthError when the variable names a key that cannot be used."""
+    """This process's LoopAuth, made once from DICYCLE_LOOP_KEY_FILE (none: nothing signed or
+    checked); AuthError when the variable names a key that cannot be used."""
     global _auth
-    path = os.environ.get(ENV, "")
-    if _auth is None or _auth.path != path:  # a warm launcher process runs run after run
+    if _auth is None:
+        path = os.environ.get(ENV, "")
         _auth = LoopAuth(read_key(path) if path else None)
         _auth.path = path
     return _auth
+
+
+def reset_loop_auth() -> None:
+    """Forget this process's LoopAuth: a launcher that runs nodes in its own process (graph.py
+    --single-process) calls it before each run, once the run's DICYCLE_LOOP_KEY_FILE is set."""
+    global _auth
+    _auth = None

@@ -43,11 +43,23 @@ def subscribe_cdr(node, msg_type, topic: str, callback, qos, signed: bool = True
     return sub
 
 
+_TOPICS = {}  # publisher -> its resolved topic name
+_AUTH = []  # this process's LoopAuth, once asked for
+
+
+def _first_auth():
+    _AUTH.append(loop_auth())
+    return _AUTH[0]
+
+
 def publish_cdr(publisher, msg, signed: bool = True) -> bytes:
     """Publish a (light) message as its CDR bytes with the run's code (unless `signed` is
     False: /clock, a bounded type); the bytes, for a re-send."""
     data = cdr.serialize(msg)
     if signed:
-        data = loop_auth().sign(publisher.topic_name, data)
+        topic = _TOPICS.get(publisher)
+        if topic is None:  # a call into rcl each time cost more than the code itself
+            topic = _TOPICS[publisher] = publisher.topic_name
+        data = _AUTH[0].sign(topic, data) if _AUTH else _first_auth().sign(topic, data)
     publisher.publish(data)
     return data

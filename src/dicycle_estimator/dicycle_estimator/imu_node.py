@@ -55,11 +55,13 @@ class ImuNode(Node):
         # the frame IMU's output is waited for, the rider's is not: both queue what the plant keeps
         reliable = off_loop_input()
         self.pub = self.create_publisher(Imu, "imu/data_raw", reliable_output())
+        self.imu_topic = self.pub.topic_name  # resolved once: what the code covers
         self.enc_pub = (
             self.create_publisher(JointState, "wheel_encoder", reliable_output())
             if self.cfg.publish_encoder
             else None
         )
+        self.enc_topic = self.enc_pub.topic_name if self.enc_pub is not None else ""
         # subscribes to state (the plant's start gate counts it) once its outputs have their
         # readers
         self.gate = OutputGate(
@@ -85,6 +87,7 @@ class ImuNode(Node):
         )
 
     def _subscribe_state(self, qos) -> None:
+        self.state_topic = self.resolve_topic_name("state")  # what the code covers
         self.state_sub = self.create_subscription(
             PlantState, "state", self._on_state, qos, raw=True
         )
@@ -92,7 +95,7 @@ class ImuNode(Node):
     def _on_state(self, data: bytes):
         """A state's CDR bytes: kept for sampling; sampled now, and published, if a reader
         waits. A state without the run's code is refused (counted: dicycle_common.auth)."""
-        data = self.auth.check(self.state_sub.topic_name, data)
+        data = self.auth.check(self.state_topic, data)
         if data is None:
             return
         stamp = header_stamp(data)
@@ -136,11 +139,8 @@ class ImuNode(Node):
             stamp, accel, gyro, angle, speed = self._last_sample
             sign = self.auth.sign
             self._last_msgs = (
-                sign(self.pub.topic_name, serialize(self.build_imu(stamp, accel, gyro))),
-                sign(
-                    self.enc_pub.topic_name,
-                    serialize(encoder_message(stamp, angle, speed, self.types)),
-                )
+                sign(self.imu_topic, serialize(self.build_imu(stamp, accel, gyro))),
+                sign(self.enc_topic, serialize(encoder_message(stamp, angle, speed, self.types)))
                 if self.enc_pub is not None
                 else None,
             )

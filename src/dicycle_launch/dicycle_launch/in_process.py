@@ -52,8 +52,10 @@ def run_single_process(
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
+    from dicycle_common.auth import reset_loop_auth
     from dicycle_common.executors import make_executor
 
+    reset_loop_auth()  # this run's secret (graph.py set DICYCLE_LOOP_KEY_FILE)
     if priority:  # one process: the whole graph gets it, before DDS starts
         from dicycle_common.realtime import apply
 
