@@ -332,10 +332,12 @@ def test_a_raw_subscription_drops_bytes_that_do_not_decode_with_a_warning():
 
         def create_subscription(self, msg_type, topic, callback, qos, raw=False):
             self.created = (msg_type, topic, callback, qos, raw)
-            return "subscription"
+            return self  # as rclpy's Subscription: it knows its resolved topic name
+
+        topic_name = "/wheel_torque"
 
     node, got = StubNode(), []
-    assert subscribe_cdr(node, WheelTorque, "wheel_torque", got.append, 10) == "subscription"
+    assert subscribe_cdr(node, WheelTorque, "wheel_torque", got.append, 10) is node
     msg_type, topic, on_bytes, qos, raw = node.created
     assert (msg_type, topic, qos, raw) == (WheelTorque, "wheel_torque", 10, True)
     on_bytes(serialize_message(WheelTorque(torque=1.5, token=7)))
@@ -347,6 +349,8 @@ def test_a_raw_subscription_drops_bytes_that_do_not_decode_with_a_warning():
     )
 
     class StubPublisher:
+        topic_name = "/wheel_torque"
+
         def publish(self, data):
             self.data = data
 
