@@ -15,16 +15,22 @@ def live_change_line(t: float, name: str, value, was) -> str:
     return MARK + json.dumps({"t": round(t, 6), "name": name, "value": value, "was": was})
 
 
-def parse_change(line: str):
-    """The change a log line holds ({t, name, value, was}), or None."""
-    at = line.find(MARK)
+def marked_json(line: str, mark: str):
+    """The JSON object a log line holds after `mark`, or None (no mark, not a JSON object)."""
+    at = line.find(mark)
     if at < 0:
         return None
     try:
-        change = json.loads(line[at + len(MARK) :])
+        value = json.loads(line[at + len(mark) :])
     except ValueError:
         return None
-    return change if isinstance(change, dict) and "name" in change else None
+    return value if isinstance(value, dict) else None
+
+
+def parse_change(line: str):
+    """The change a log line holds ({t, name, value, was}), or None."""
+    change = marked_json(line, MARK)
+    return change if change is not None and "name" in change else None
 
 
 def describe(node: str, change: dict) -> str:

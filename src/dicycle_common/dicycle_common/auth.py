@@ -29,6 +29,8 @@ import os
 import secrets
 import stat
 
+from .audit import marked_json
+
 ENV = "DICYCLE_LOOP_KEY_FILE"
 MAGIC = b"\xd1\xc7\xa0\x55"
 TAG = 16  # bytes of the code
@@ -133,14 +135,8 @@ class LoopAuth:
 
 
 def parse_report(line: str):
-    at = line.find(REPORT_MARK)
-    if at < 0:
-        return None
-    try:
-        report = json.loads(line[at + len(REPORT_MARK) :])
-    except ValueError:
-        return None
-    return report if isinstance(report, dict) else None
+    """The refusals a node's report line holds ({topic: {reason: count}}), or None."""
+    return marked_json(line, REPORT_MARK)
 
 
 _auth = None
