@@ -159,3 +159,39 @@ def test_a_fake_state_is_refused_by_both_imus_and_the_recorder(tmp_path):
 
     stamps = [m.stamp_ns for m in read_messages(tmp_path / "run" / "bag") if m.topic == "/state"]
     assert max(stamps) <= 4_000_000_000  # the intruder's wall-clock stamps are not in the bag
+
+
+def test_a_bag_replayed_into_a_live_graphs_domain_is_refused_and_the_vehicle_rides_on(tmp_path):
+    """Measured on cf5c450 (issue 42, point 2): the replayed /state and /tilt reached the
+    running controller, which went to PUSHBACK and fell within about 1 s. A recorded bag holds
+    no codes (the recorder strips them), so every replayed loop message is refused now."""
+    from ros_helpers import finish, graph_process, wait_for_rows
+
+    bag = tmp_path / "bag"
+    made = subprocess.run(
+        [sys.executable, f"{ROOT}/scripts/graph.py", "--duration", "3", "--record", str(bag),
+         "--run-dir", str(tmp_path / "recorded"), "-p", "plant.initial_pitch:=0.1"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert made.returncode == 0, made.stdout + made.stderr
+    run = tmp_path / "live"
+    proc = graph_process(run, "--mode", "realtime", "--duration", "8")
+    try:
+        wait_for_rows(proc, run, 150, timeout=120)
+        played = subprocess.run(
+            [os.path.join(ROOT, "install", "dicycle_cli", "bin", "dicycle"), "bag", "play",
+             str(bag)],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert played.returncode == 0, played.stdout + played.stderr
+        code, out = finish(proc, 60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert code == 0, out
+    summary = json.loads((run / "summary.json").read_text())
+    refused = summary["refused_messages"]
+    assert refused["frame_imu"]["/state"]["unsigned"] >= 250, refused  # 301 states replayed
+    assert refused["controller"]["/tilt"]["unsigned"] >= 250, refused
+    assert refused["plant"]["/wheel_torque"]["unsigned"] >= 250, refused
+    assert summary["state"]["peak_abs_pitch_deg"] < 10.0

@@ -88,7 +88,7 @@ def test_a_slow_but_live_loop_and_short_stops_are_never_hung():
         assert watch.observe(k * 0.01, dict(counts, recorder=k - k % 60), stopped) is None
 
 
-@pytest.mark.parametrize("mode, bound", [("lockstep", 3.0), ("realtime", 1.0)])
+@pytest.mark.parametrize("mode, bound", [("lockstep", 3.0), ("realtime", 3.0)])
 def test_the_plants_bound_in_wall_time(mode, bound):
     assert liveness.plant_bound(mode, 2.0) == bound
 

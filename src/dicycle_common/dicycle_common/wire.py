@@ -44,12 +44,6 @@ def subscribe_cdr(node, msg_type, topic: str, callback, qos, signed: bool = True
 
 
 _TOPICS = {}  # publisher -> its resolved topic name
-_AUTH = []  # this process's LoopAuth, once asked for
-
-
-def _first_auth():
-    _AUTH.append(loop_auth())
-    return _AUTH[0]
 
 
 def publish_cdr(publisher, msg, signed: bool = True) -> bytes:
@@ -60,6 +54,6 @@ def publish_cdr(publisher, msg, signed: bool = True) -> bytes:
         topic = _TOPICS.get(publisher)
         if topic is None:  # a call into rcl each time cost more than the code itself
             topic = _TOPICS[publisher] = publisher.topic_name
-        data = _AUTH[0].sign(topic, data) if _AUTH else _first_auth().sign(topic, data)
+        data = loop_auth().sign(topic, data)
     publisher.publish(data)
     return data

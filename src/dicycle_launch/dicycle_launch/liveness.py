@@ -24,9 +24,9 @@ STOPPED_OFF_LOOP = 3.0  # s
 # readers and what they held for it (measured: a recorder stopped 10 s lost 2.11-7.11 s, 500
 # stamps of every topic, though the loop waited for it)
 STOPPED_RECORDER_HELD = 3.0
-HANG_PERIODS_LOOP = 50  # plant periods (0.5 s of simulated time at 100 Hz)
+HANG_PERIODS_LOOP = 200  # plant periods (2 s at 100 Hz: a loaded host's lag is no hang)
 HANG_PERIODS_OFF_LOOP = 500  # plant periods; half of the writers' 1000-message history
-REALTIME_PLANT_BOUND = 1.0  # s of wall time without a period, in realtime
+REALTIME_PLANT_BOUND = 3.0  # s of wall time without a period, in realtime
 LOCKSTEP_PLANT_MARGIN = 1.0  # s beyond the plant's own stall_timeout, in lockstep
 
 
