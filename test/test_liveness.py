@@ -7,6 +7,7 @@ or a debugger) over real DDS."""
 import json
 import os
 import signal
+import subprocess
 import time
 
 import pytest
@@ -199,9 +200,29 @@ def test_a_plant_held_by_flow_control_is_not_hung_and_the_recorder_is_after_3_s(
     assert watch.observe(5.0, held, {}) == "recorder (the loop waited 3.0 s for it)"
 
 
-def test_a_recorder_stopped_2_5_s_holds_the_lockstep_loop_and_loses_nothing(tmp_path):
+def wait_until_held(proc, run, timeout):
+    """Until the plant's state.csv has not grown for 0.5 s (waits on the graph process, 20 ms
+    at most each); a loop that runs on fails the test after `timeout` s."""
+    from dicycle_launch.outcome import state_rows
+
+    deadline = time.monotonic() + timeout
+    rows, since = state_rows(run), time.monotonic()
+    while time.monotonic() - since < 0.5:
+        assert time.monotonic() < deadline, "the loop ran on without its recorder"
+        try:
+            proc.wait(timeout=0.02)
+        except subprocess.TimeoutExpired:
+            now = state_rows(run)
+            if now != rows:
+                rows, since = now, time.monotonic()
+            continue
+        pytest.fail(f"the graph ended (exit {proc.returncode}) while its recorder was stopped")
+
+
+def test_a_stopped_recorder_holds_the_lockstep_loop_and_loses_nothing(tmp_path):
     """Flow control (issue 41, point 4): the lockstep plant runs at most 500 periods ahead of the
-    recorder's /state writes. Without it (-p plant.flow_window:=0) the loop ran on, and the
+    recorder's /state writes, so a stopped recorder holds the loop (its rows stop growing) and,
+    let run again, loses nothing. Without it (-p plant.flow_window:=0) the loop ran on, and the
     recorder was called hung after 506 periods with nothing written."""
     from ros_helpers import finish, graph_process, wait_for_rows
 
@@ -211,8 +232,8 @@ def test_a_recorder_stopped_2_5_s_holds_the_lockstep_loop_and_loses_nothing(tmp_
         wait_for_rows(proc, run, 150, timeout=120)
         pid = json.loads((run / "pids.json").read_text())["recorder"]
         os.kill(pid, signal.SIGSTOP)
-        try:
-            time.sleep(2.5)  # the fault itself: a recorder that does not run for 2.5 s
+        try:  # until the plant waits for the stopped recorder: its rows stop growing
+            wait_until_held(proc, run, timeout=10)
         finally:
             os.kill(pid, signal.SIGCONT)
         code, out = finish(proc, 120)

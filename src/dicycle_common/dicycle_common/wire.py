@@ -12,6 +12,8 @@ a foreign node) sees standard CDR.
 
 from __future__ import annotations
 
+import weakref
+
 from . import cdr
 from .auth import loop_auth, strip
 from .log_throttle import LogThrottle
@@ -43,7 +45,8 @@ def subscribe_cdr(node, msg_type, topic: str, callback, qos, signed: bool = True
     return sub
 
 
-_TOPICS = {}  # publisher -> its resolved topic name
+_TOPICS = weakref.WeakKeyDictionary()  # publisher -> its resolved topic name (a warm worker
+# builds new publishers every run: the old ones are not kept alive here)
 
 
 def publish_cdr(publisher, msg, signed: bool = True) -> bytes:
