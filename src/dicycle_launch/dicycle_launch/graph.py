@@ -37,7 +37,7 @@ import time
 import yaml
 
 from dicycle_common.atomic import write_json_atomic, write_text_atomic
-from dicycle_common.audit import describe, parse_change
+from dicycle_common.audit import LogTail
 from dicycle_common.auth import ENV as AUTH_ENV
 from dicycle_common.auth import AuthError, new_key_file, read_key
 from dicycle_common.exit_codes import EXIT_CODES
@@ -56,7 +56,7 @@ from .outcome import (
 from .outputs import OutputRefused, check_outputs, clear_run, unused_folder
 from .parameters import effective_parameters
 from .paths import ROOT, RUNS
-from .processes import Stop, run_processes
+from .processes import LIVE_NODE, Stop, audit_changes, run_processes
 from .specs import FOXGLOVE_LAYOUT, NODES, OPTIONAL, SPECS, node_defaults
 
 
@@ -409,12 +409,7 @@ def _run(args, argv, doc, nodes, run_dir, params_file, plant, env, stop) -> int:
                 os.close(saved[0])
                 os.close(saved[1])
         logs = [log_path]
-        with open(log_path, encoding="utf-8", errors="replace") as fh:
-            for line in fh:  # the controller is the one node that takes live changes
-                change = parse_change(line)
-                if change is not None:
-                    stop.live_changes.append({"node": "controller", **change})
-                    print(f"[graph] {describe('controller', change)}", flush=True)
+        audit_changes([(LIVE_NODE, LogTail(log_path))], stop.live_changes)
     else:
         outcome = run_processes(
             nodes, params_file, run_dir, stop, env, args.realtime_priority, args.launch, plant

@@ -206,6 +206,9 @@ def catch_up(recorder: Child, board: Board) -> None:
             count, since = now, time.monotonic()
 
 
+LIVE_NODE = "controller"
+
+
 def audit_changes(tails, changes: list) -> None:
     """Append the live parameter changes the nodes' logs gained to `changes`, printing each."""
     for node, tail in tails:
@@ -244,7 +247,8 @@ def run_processes(
         int(plant_params.get("flow_window", 0)) if mode == "lockstep" else 0,
     )
     plant = next((c for c in stop.children if c.spec.name == "plant"), None)
-    tails = [(c.spec.name, LogTail(c.log.name)) for c in stop.children]
+    # the one node that takes live changes (dicycle_controller's LIVE parameters)
+    tails = [(c.spec.name, LogTail(c.log.name)) for c in stop.children if c.spec.name == LIVE_NODE]
     dead = hung = None
     polls = 0
     while stop.signal is None and dead is None and hung is None:
